@@ -1,0 +1,3 @@
+from amoebot.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Host: the emulated robot, the pilot console, the robot link, logs and missions."""

@@ -1,0 +1,1 @@
+"""What several parts use: robot description, model, protocol, gait maths and file formats."""

@@ -1,0 +1,1 @@
+"""System-identification rig: load cells, trial logging, observability planning and fitting."""

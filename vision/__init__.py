@@ -1,0 +1,1 @@
+"""Vision: render, calibrate, track, smooth, synchronise, overlay and validate overhead video."""

@@ -1,0 +1,163 @@
+"""Step-wise free-swimming dynamics for the emulator (thesis §4.2.1, PHYSICS.md §4).
+
+Units: pose g = (x m, y m, theta rad) in the tank frame, body velocity xi = (v_x m/s,
+v_y m/s, omega rad/s), shape r = (a_L rad, a_R rad, D m), forces N, torques N m, s.
+
+The shape r(t) is whatever the actuator plant delivers; only the body rows are integrated.
+The state is the robot's momentum in the *world* frame, linear P = R(theta) p_lin and angular
+L = p_theta + x P_y - y P_x about the tank origin, which change only by external forces
+(drag, walls). The body momentum p = M_gg xi + M_gr rdot (from the Euler–Poincaré form
+in PHYSICS.md §4) is recovered from them, so a drag-free robot conserves momentum exactly.
+
+Speed: the model's Jacobians cost ~2 ms per shape (a geometry solve of both fins); the
+emulator needs one every few ms at >= 20x real time. Each fin's element Jacobians depend
+on its own angle and D only, so they are tabulated once on an (a, D) grid with the model's
+own `jacobians` and interpolated bilinearly; the mass matrix and the drag force are then
+the model's `mass_matrix(r, J)` and `drag_force(r, qdot, J)` (no second copy of the physics).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from amoebot.shared.hydro import AmoebotModel
+
+
+class JacobianTable:
+    """Bilinear tables over (a, D) of each fin's element Jacobians and mass-matrix share.
+
+    Built once from the model's own `jacobians` and `mass_matrix`: a fin's rows of J
+    depend only on its angle and D, and M(r) is a sum over elements, so
+    M(r) = M_left(a_L, D) + M_right(a_R, D) + M_floats+body (4.30).
+    """
+
+    def __init__(self, model: AmoebotModel, n_a: int = 49, n_D: int = 25) -> None:
+        rb = model.robot
+        self.model = model
+        self.a = np.linspace(rb.r_min[0], rb.r_max[0], n_a)
+        self.D = np.linspace(rb.r_min[2], rb.r_max[2], n_D)
+        A, DD = np.meshgrid(self.a, self.D, indexing="ij")
+        grid = np.stack([A, A, DD], axis=-1)          # r = (a, a, D): each fin at angle a
+        J = model.jacobians(grid)                     # (n_a, n_D, E, 2, 6)
+        n = model.n_fin if "left_fin" in model.parts else 0
+        self.n = n
+        self._floats = J[0, 0, 2 * n:].copy()         # shape-independent rows
+        left, right, rest = (np.zeros_like(J) for _ in range(3))
+        left[:, :, :n] = J[:, :, :n]
+        right[:, :, n:2 * n] = J[:, :, n:2 * n]
+        rest[:, :, 2 * n:] = J[:, :, 2 * n:]
+        M0 = model.mass_matrix(grid, np.zeros_like(J))            # body only
+        self.M_left = (model.mass_matrix(grid, left) - M0).reshape(n_a * n_D, 36)
+        self.M_right = (model.mass_matrix(grid, right) - M0).reshape(n_a * n_D, 36)
+        self.M_rest = model.mass_matrix(grid, rest)[0, 0]         # floats + body
+        self.J_left = J[:, :, :n].reshape(n_a * n_D, -1)
+        self.J_right = J[:, :, n:2 * n].reshape(n_a * n_D, -1)
+        self.shape_J = (n, 2, 6)
+        self._n_D = n_D
+
+    def _corners(self, a: float, D: float) -> tuple[np.ndarray, np.ndarray]:
+        ua = (a - self.a[0]) / (self.a[1] - self.a[0])
+        ud = (D - self.D[0]) / (self.D[1] - self.D[0])
+        ua = min(max(ua, 0.0), len(self.a) - 1.0)
+        ud = min(max(ud, 0.0), len(self.D) - 1.0)
+        i = min(int(ua), len(self.a) - 2)
+        j = min(int(ud), len(self.D) - 2)
+        fa, fd = ua - i, ud - j
+        k = i * self._n_D + j
+        idx = np.array([k, k + self._n_D, k + 1, k + self._n_D + 1])
+        w = np.array([(1 - fa) * (1 - fd), fa * (1 - fd), (1 - fa) * fd, fa * fd])
+        return idx, w
+
+    def __call__(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J (E, 2, 6), M (6, 6)) at one shape r (3,)."""
+        il, wl = self._corners(r[0], r[2])
+        ir, wr = self._corners(r[1], r[2])
+        J = np.concatenate([(wl @ self.J_left[il]).reshape(self.shape_J),
+                            (wr @ self.J_right[ir]).reshape(self.shape_J), self._floats])
+        M = (wl @ self.M_left[il] + wr @ self.M_right[ir]).reshape(6, 6) + self.M_rest
+        return J, M
+
+
+def _inv3(A: np.ndarray) -> np.ndarray:
+    """Inverse of a 3x3 (the body block of M, symmetric positive definite) by cofactors:
+    ~10x cheaper than np.linalg for one small matrix."""
+    a, b, c = A[0]
+    d, e, f = A[1]
+    g, h, i = A[2]
+    co = np.array([[e * i - f * h, c * h - b * i, b * f - c * e],
+                   [f * g - d * i, a * i - c * g, c * d - a * f],
+                   [d * h - e * g, b * g - a * h, a * e - b * d]])
+    return co / (a * co[0, 0] + b * co[1, 0] + c * co[2, 0])
+
+
+def rot(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+class FreeSwimmer:
+    """The free robot: `step(dt, r, rdot)` advances the pose under the shape motion."""
+
+    def __init__(self, model: AmoebotModel, g0: np.ndarray, table: JacobianTable | None = None
+                 ) -> None:
+        self.model = model
+        self.table = table or JacobianTable(model)
+        self.g = np.array(g0, dtype=float)
+        self.P = np.zeros(2)     # world linear momentum (kg m/s)
+        self.L = 0.0             # world angular momentum about the tank origin (kg m^2/s)
+        self.xi = np.zeros(3)
+
+    # body momentum <-> world momenta
+    def body_momentum(self) -> np.ndarray:
+        R = rot(self.g[2])
+        p_lin = R.T @ self.P
+        p_th = self.L - (self.g[0] * self.P[1] - self.g[1] * self.P[0])
+        return np.array([p_lin[0], p_lin[1], p_th])
+
+    def set_body_momentum(self, p: np.ndarray) -> None:
+        R = rot(self.g[2])
+        self.P = R @ p[:2]
+        self.L = float(p[2] + self.g[0] * self.P[1] - self.g[1] * self.P[0])
+
+    def velocity(self, r: np.ndarray, rdot: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+        """(xi, M, J): body velocity from the momentum, xi = M_gg^-1 (p - M_gr rdot)."""
+        J, M = self.table(r)
+        xi = np.linalg.solve(M[:3, :3], self.body_momentum() - M[:3, 3:] @ rdot)
+        return xi, M, J
+
+    def step(self, dt: float, r: np.ndarray, rdot: np.ndarray) -> np.ndarray:
+        """Advance dt (s) with the shape r, rdot held over the step. Returns xi."""
+        r = np.asarray(r, dtype=float)
+        rdot = np.asarray(rdot, dtype=float)
+        J, M = self.table(r)
+        Minv = _inv3(M[:3, :3])
+        b = M[:3, 3:] @ rdot
+        xi = Minv @ (self.body_momentum() - b)
+        f = -self.model.drag_force(r, np.concatenate([xi, rdot]), J)[:3]   # drag on the body
+        R = rot(self.g[2])
+        F = R @ f[:2]
+        # d/dt of world momenta = external forces (torque about the tank origin)
+        self.P = self.P + dt * F
+        self.L = self.L + dt * (f[2] + self.g[0] * F[1] - self.g[1] * F[0])
+        # pose with the velocity at the new momentum (semi-implicit Euler: stable drag)
+        xi = Minv @ (self.body_momentum() - b)
+        self.g[:2] = self.g[:2] + dt * (R @ xi[:2])
+        self.g[2] = self.g[2] + dt * xi[2]
+        self.xi = xi
+        return xi
+
+    def apply_world_velocity(self, v_world: np.ndarray, r: np.ndarray, rdot: np.ndarray
+                             ) -> None:
+        """Contact: set the linear world velocity of the body origin (keeping omega) by
+        changing the momentum by M_gg dxi, as an impulsive wall force would."""
+        xi, M, _ = self.velocity(r, rdot)
+        R = rot(self.g[2])
+        new = xi.copy()
+        new[:2] = R.T @ np.asarray(v_world, dtype=float)
+        self.set_body_momentum(self.body_momentum() + M[:3, :3] @ (new - xi))
+        self.xi = new
+
+    def world_velocity(self) -> np.ndarray:
+        return rot(self.g[2]) @ self.xi[:2]

@@ -49,7 +49,7 @@ class LazyGroup(click.Group):
         spec = SUBCOMMANDS.get(cmd_name)
         return _load(spec) if spec else None
 
-    def invoke(self, ctx: click.Context):  # noqa: ANN201 - click's signature
+    def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
         except AmoebotError as exc:

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+
 from amoebot.shared.errors import FileFormatError
 
 

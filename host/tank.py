@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from amoebot.shared.errors import AmoebotError
 from amoebot.shared.robot import Robot
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
+
 from amoebot.shared.errors import FileFormatError
 
 MAGIC = "# amoebot truth log v1"

@@ -137,3 +137,27 @@ def test_contact_impulse_sets_world_velocity(robot, table):
     xi, _, _ = s.velocity(r, rd)
     np.testing.assert_allclose(s.world_velocity(), [0.0, 0.01], atol=1e-12)
     np.testing.assert_allclose(xi, s.xi, atol=1e-12)
+
+
+def test_tabulated_swimmer_matches_the_model_dynamics(robot, table):
+    """The emulator's fast swimmer against shared.dynamics.simulate_free (RK4, exact
+    Jacobians) on the same prescribed shape motion: within 2 mm and 0.01 rad over 10 s."""
+    from amoebot.shared.dynamics import ShapeTrajectory, simulate_free
+
+    w = np.pi
+
+    def fn(t):
+        r = np.stack([1.17 + 0.5 * np.sin(w * t), 1.17 + 0.5 * np.cos(w * t),
+                      0.2 + 0.04 * np.cos(w * t)], -1)
+        rd = np.stack([0.5 * w * np.cos(w * t), -0.5 * w * np.sin(w * t),
+                       -0.04 * w * np.sin(w * t)], -1)
+        return r, rd, np.zeros_like(r)
+
+    ref = simulate_free(table.model, ShapeTrajectory(fn), 10.0, dt=0.005, g0=(1, 1, 0))
+    s = FreeSwimmer(table.model, [1.0, 1.0, 0.0], table)
+    for k in range(1000):
+        r, rd, _ = fn(np.array(k * 0.01))
+        s.step(0.01, r, rd)
+    assert np.hypot(*(s.g[:2] - ref.g[-1, :2])) < 2e-3
+    assert abs(s.g[2] - ref.g[-1, 2]) < 0.01
+    assert np.hypot(*(ref.g[-1, :2] - [1, 1])) > 0.05   # it did swim somewhere

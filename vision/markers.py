@@ -30,6 +30,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+
 from amoebot.shared.errors import FileFormatError
 
 FORMAT = "amoebot-tank-markers"

@@ -21,6 +21,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+
 from amoebot.shared.errors import AmoebotError, FileFormatError
 from amoebot.shared.robot import Robot
 from amoebot.vision.camera import Camera, distortion_maps
@@ -54,9 +55,12 @@ class RenderOptions:
     t_end: float | None = None
 
 
-def _stamp_marker(img: np.ndarray, bitmap: np.ndarray, corners_px: np.ndarray) -> None:
+def _stamp_marker(img: np.ndarray, bitmap: np.ndarray, corners_px: np.ndarray,
+                  ss: int = 4) -> None:
     """Warp a marker bitmap onto img (BGR uint8, in place) so its outer corners TL, TR,
-    BR, BL land on corners_px (pixel-centre convention), antialiased by a warped mask."""
+    BR, BL land on corners_px (pixel-centre convention). Rendered `ss` times finer and
+    area-averaged down, so edges carry their true partial coverage (sub-pixel accurate
+    corners, which is what the tracker's accuracy is tested against)."""
     S = bitmap.shape[0]
     src = np.array([[-0.5, -0.5], [S - 0.5, -0.5], [S - 0.5, S - 0.5], [-0.5, S - 0.5]],
                    dtype=np.float32)
@@ -66,23 +70,27 @@ def _stamp_marker(img: np.ndarray, bitmap: np.ndarray, corners_px: np.ndarray) -
     x0c, y0c, x1c, y1c = max(x0, 0), max(y0, 0), min(x1, w_img), min(y1, h_img)
     if x1c <= x0c or y1c <= y0c:
         return
-    M = cv2.getPerspectiveTransform(src, (corners_px - [x0c, y0c]).astype(np.float32))
-    size = (x1c - x0c, y1c - y0c)
-    warped = cv2.warpPerspective(bitmap, M, size, flags=cv2.INTER_LINEAR,
+    # coarse pixel u -> fine pixel (u - x0 + 0.5) * ss - 0.5
+    fine = (corners_px - [x0c, y0c] + 0.5) * ss - 0.5
+    M = cv2.getPerspectiveTransform(src, fine.astype(np.float32))
+    size = ((x1c - x0c) * ss, (y1c - y0c) * ss)
+    warped = cv2.warpPerspective(bitmap.astype(np.float32), M, size, flags=cv2.INTER_NEAREST,
                                  borderMode=cv2.BORDER_CONSTANT, borderValue=255)
-    mask = cv2.warpPerspective(np.ones_like(bitmap, dtype=np.float32), M, size,
-                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+    mask = cv2.warpPerspective(np.ones(bitmap.shape, np.float32), M, size,
+                               flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                                borderValue=0)
+    coarse = (size[0] // ss, size[1] // ss)
+    wsum = cv2.resize(warped * mask, coarse, interpolation=cv2.INTER_AREA)
+    m = cv2.resize(mask, coarse, interpolation=cv2.INTER_AREA)[..., None]
     roi = img[y0c:y1c, x0c:x1c].astype(np.float32)
-    m = mask[..., None]
-    roi = roi * (1 - m) + warped.astype(np.float32)[..., None] * m
+    roi = roi * (1 - m) + wsum[..., None]
     img[y0c:y1c, x0c:x1c] = np.clip(roi + 0.5, 0, 255).astype(np.uint8)
 
 
 def _bitmap_for(dictionary: str, marker_id: int, side_px: float) -> np.ndarray:
-    # Close to the projected size (>= 2x), so bilinear warping does not alias.
+    # Finer than the 4x supersampled projection, so nearest-neighbour warping is exact.
     cells = aruco_dictionary(dictionary).markerSize + 2
-    k = max(int(np.ceil(2 * side_px / cells)), 1)
+    k = max(int(np.ceil(8 * side_px / cells)), 1)
     return marker_image(dictionary, marker_id, cells * k)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from amoebot import __version__
 from amoebot.shared.gaits import fourier, joystick, symmetry, timing
 from amoebot.shared.gaits.field import W_CONVERGENCE, ControlField, compute_field_grid

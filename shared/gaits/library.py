@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.gaits import fourier, joystick
 from amoebot.shared.gaits.field import ControlField

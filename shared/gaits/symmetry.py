@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from amoebot.shared.gaits import fourier, se2
 
 BASE_GAITS = ("forward", "half_forward", "turn_ccw", "half_turn_ccw", "steer_forward_left")

@@ -9,6 +9,7 @@ dŝ/dt = v(ŝ)/γ(ŝ), and the period is T = ∫ γ/v dŝ. Units: t in s, shapes
 from __future__ import annotations
 
 import numpy as np
+
 from amoebot.shared.gaits import fourier
 
 

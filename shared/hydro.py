@@ -46,47 +46,64 @@ class Elements:
     feasible: np.ndarray  # (...) bool
 
 
+def _straight(p0, p1, n):
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    f = (np.arange(n) + 0.5) / n
+    mid = p0 + f[:, None] * (p1 - p0)
+    ang = np.full(n, np.arctan2(p1[1] - p0[1], p1[0] - p0[0]))
+    return mid, ang, np.full(n, np.hypot(*(p1 - p0)) / n)
+
+
+def _ellipse_arc(A, B, t0, t1, n):
+    """n equal-arclength elements on (A sin t, B cos t) for t from t0 to t1."""
+    t = np.linspace(t0, t1, 4001)
+    xy = np.stack([A * np.sin(t), B * np.cos(t)], -1)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    s_mid = (np.arange(n) + 0.5) * cum[-1] / n
+    tm = np.interp(s_mid, cum, t)
+    mid = np.stack([A * np.sin(tm), B * np.cos(tm)], -1)
+    sign = np.sign(t1 - t0)
+    ang = np.arctan2(-B * np.sin(tm) * sign, A * np.cos(tm) * sign)
+    return mid, ang, np.full(n, cum[-1] / n)
+
+
 def float_perimeter(robot: Robot, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Equal-length elements around both float halves: midpoints (2n, 2), angles, lengths.
+    """Elements around both float halves: midpoints (2n, 2), tangent angles, lengths.
 
     Each half is the part of the ellipse x²/A² + y²/B² <= 1 with |y| >= channel half-width
-    and |x| <= cut (ROBOT.md), walked counter-clockwise.
+    and |x| <= cut (ROBOT.md). Its straight edges and its elliptic arc get elements in
+    proportion to their lengths, so no element straddles a corner (second-order
+    convergence in n).
     """
     A, B = robot.float_semi_axes_m
-    w, xc = robot.float_channel_half_width_m, robot.float_cut_x_m
-    yc = B * np.sqrt(max(0.0, 1.0 - (xc / A) ** 2))  # where the square cut meets the ellipse
-    t0 = np.arcsin(min(1.0, xc / A))  # ellipse parameter of that corner, from the y axis
-    arc_t = np.linspace(t0, -t0, 400)  # over the top, right corner to left corner
-    if yc >= w:
-        outline = np.concatenate(
-            [
-                np.array([[-xc, w], [xc, w]]),  # channel edge, left to right
-                np.array([[xc, yc]]),  # square cut at the front
-                np.stack([A * np.sin(arc_t), B * np.cos(arc_t)], -1)[1:-1],
-                np.array([[-xc, yc]]),  # square cut at the rear closes back to the start
-            ]
+    w = robot.float_channel_half_width_m
+    xw = min(robot.float_cut_x_m, A * np.sqrt(1.0 - (w / B) ** 2))
+    yc = B * np.sqrt(max(0.0, 1.0 - (xw / A) ** 2))
+    t0 = np.arcsin(xw / A)
+    arc_len = _ellipse_arc(A, B, t0, -t0, 1)[2][0]
+    pieces = [("line", (-xw, w), (xw, w))]
+    if yc > w + 1e-12:
+        pieces.append(("line", (xw, w), (xw, yc)))
+    pieces.append(("arc", t0, -t0))
+    if yc > w + 1e-12:
+        pieces.append(("line", (-xw, yc), (-xw, w)))
+    lengths = np.array(
+        [arc_len if p[0] == "arc" else np.hypot(*np.subtract(p[2], p[1])) for p in pieces]
+    )
+    counts = np.maximum(1, np.round(n * lengths / lengths.sum()).astype(int))
+    counts[np.argmax(lengths)] += n - counts.sum()
+    mids, angs, ells = [], [], []
+    for piece, k in zip(pieces, counts, strict=True):
+        m_, a_, l_ = _straight(piece[1], piece[2], k) if piece[0] == "line" else _ellipse_arc(
+            A, B, piece[1], piece[2], k
         )
-    else:  # the channel cuts the ellipse before the square cut does
-        xw = A * np.sqrt(1.0 - (w / B) ** 2)
-        t1 = np.arcsin(xw / A)
-        arc_t = np.linspace(t1, -t1, 400)
-        outline = np.concatenate(
-            [np.array([[-xw, w]]), np.stack([A * np.sin(arc_t), B * np.cos(arc_t)], -1)[:-1]]
-        )
-    closed = np.vstack([outline, outline[:1]])
-    seg = np.diff(closed, axis=0)
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
-    total = cum[-1]
-    s_mid = (np.arange(n) + 0.5) * total / n
-    k = np.clip(np.searchsorted(cum, s_mid, side="right") - 1, 0, len(seg) - 1)
-    frac = (s_mid - cum[k]) / np.hypot(seg[k, 0], seg[k, 1])
-    mid = closed[k] + frac[:, None] * seg[k]
-    ang = np.arctan2(seg[k, 1], seg[k, 0])
-    ell = np.full(n, total / n)
+        mids.append(m_)
+        angs.append(a_)
+        ells.append(l_)
+    mid, ang, ell = np.concatenate(mids), np.concatenate(angs), np.concatenate(ells)
     # the right half is the mirror image y -> -y (angles mirror too)
-    mid_r = mid * np.array([1.0, -1.0])
     return (
-        np.concatenate([mid, mid_r]),
+        np.concatenate([mid, mid * np.array([1.0, -1.0])]),
         np.concatenate([ang, -ang]),
         np.concatenate([ell, ell]),
     )

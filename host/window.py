@@ -18,6 +18,7 @@ scalar trilinear lookup of the library's grid: the library's vectorised evaluato
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -95,10 +96,20 @@ class WindowPlanner:
         self.fields = {n: PointField(library.field(n)) for n in library.names}
         self.tol = np.array([resync_rad, resync_rad, resync_m])
         self.plan: Plan | None = None
+        self.history: collections.deque[Plan] = collections.deque(maxlen=8)
         self.resyncs = 0
 
     def reset(self) -> None:
         self.plan = None
+        self.history.clear()
+
+    def predicted(self, t_robot: float) -> np.ndarray | None:
+        """What the robot should command at t if it got our windows: the newest plan that
+        had started by t (the firmware plays the newest started window)."""
+        for p in reversed(self.history):
+            if p.start <= t_robot:
+                return p.at(t_robot)
+        return None
 
     def start_state(self, t_start: float, telemetry_cmd: np.ndarray | None,
                     telemetry_t: float | None) -> tuple[float, np.ndarray]:
@@ -109,7 +120,7 @@ class WindowPlanner:
             t0 = p.start + m * p.period
             inside = m < len(p.shapes)
             if inside and telemetry_cmd is not None and telemetry_t is not None:
-                predicted = p.at(telemetry_t)
+                predicted = self.predicted(telemetry_t)
                 if predicted is not None and np.any(np.abs(predicted - telemetry_cmd)
                                                     > self.tol):
                     self.resyncs += 1
@@ -140,4 +151,5 @@ class WindowPlanner:
                     telemetry_t: float | None = None) -> Plan:
         t0, r0 = self.start_state(t_start, telemetry_cmd, telemetry_t)
         self.plan = Plan(t0, self.period, self.integrate(gait, r0))
+        self.history.append(self.plan)
         return self.plan

@@ -1,0 +1,144 @@
+"""The 10 Hz pilot loop: input -> gait (Voronoi) -> window -> robot, with logging.
+
+Units: s (host clock of the loop, real or virtual), shapes (rad, rad, m), joystick
+dimensionless in [-1, 1] (rotation + = clockwise).
+
+Each tick (on a `DeadlineScheduler`): drain the link, read the input source, select the
+gait, integrate the next window from the current shape estimate (`WindowPlanner`), send it
+to start `lead_s` ahead on the robot clock, and log everything. The loop never blocks on
+the network; if the session is lost or another pilot takes over, it stops sending and says
+so. `status()` is what the console shows.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from amoebot.host.clock import DeadlineScheduler, Tick
+from amoebot.host.inputs import InputSource, Stick
+from amoebot.host.link import RobotLink
+from amoebot.host.window import WindowPlanner
+from amoebot.shared.pilot_log import PilotLogWriter
+
+
+@dataclass
+class PilotStatus:
+    t: float = 0.0
+    stick: Stick = field(default_factory=Stick)
+    gait: str = "zero"
+    session: str = "none"
+    window_seq: int = 0
+    compute_s: float = 0.0
+    lateness_s: float = 0.0
+    skipped: int = 0
+    events: list[str] = field(default_factory=list)
+
+
+class PilotLoop:
+    def __init__(self, link: RobotLink, library, robot, source: InputSource,
+                 log: PilotLogWriter | None, clock, period_s: float = 0.1,
+                 lead_s: float = 0.04, points: int = 30, takeover: bool = False) -> None:
+        self.link = link
+        self.library = library
+        self.robot = robot
+        self.source = source
+        self.log = log
+        self.clock = clock
+        self.period = float(period_s)
+        self.lead_s = float(lead_s)
+        self.takeover = takeover
+        self.planner = WindowPlanner(library, robot, points=points)
+        self.scheduler = DeadlineScheduler(self.period, clock)
+        self.status_ = PilotStatus()
+        self.compute_times: list[float] = []
+        self._claimed_at: float | None = None
+        self._torque_sent = False
+        self._last_stick: tuple[float, float] | None = None
+        self.link.on_event = self._event
+
+    def _event(self, text: str) -> None:
+        self.status_.events.append(text)
+        del self.status_.events[:-5]
+        if self.log is not None:
+            self.log.note(text)
+
+    def sync(self) -> None:
+        """Ask the robot to flash its LED sync pattern and log the moment."""
+        self.link.sync()
+        if self.log is not None:
+            self.log.sync("led_sync")
+        self._event("sync pattern requested")
+
+    def fault(self, what: str) -> None:
+        if self.log is not None:
+            self.log.fault(what)
+        self._event(what)
+
+    def _session(self, now: float) -> None:
+        lk = self.link
+        if lk.state in ("none",) or (lk.state == "claiming" and self._claimed_at is not None
+                                     and now - self._claimed_at > 0.5):
+            lk.claim(self.takeover)
+            self._claimed_at = now
+        if lk.state == "granted" and not self._torque_sent:
+            lk.torque(True)
+            self._torque_sent = True
+
+    def step(self, tick: Tick | None = None) -> PilotStatus:
+        """One control cycle (call once per scheduler tick)."""
+        now = self.clock.now()
+        c0 = time.perf_counter()
+        lk = self.link
+        lk.poll()
+        self._session(now)
+        stick = self.source.read(now)
+        f, w = stick.forward, stick.rotation
+        if self.log is not None and (f, w) != self._last_stick:
+            self.log.joystick(f, w)   # changes only: 10 Hz of identical samples says nothing
+        self._last_stick = (f, w)
+        gait = str(self.library.select(f, w))
+        st = self.status_
+        if gait != st.gait:
+            st.gait = gait
+            if self.log is not None:
+                self.log.gait(gait)
+        tel = lk.telemetry
+        if lk.state == "granted" and tel is not None and lk.robot_now(now) is not None:
+            t_start = lk.robot_now(now) + self.lead_s
+            cmd = np.asarray(tel.shape_commanded, dtype=float)
+            plan = self.planner.next_window(gait, t_start, cmd, tel.t_robot)
+            plan.seq = lk.send_window(plan.start, plan.period, plan.shapes)
+            st.window_seq = plan.seq
+        dt = time.perf_counter() - c0
+        if len(self.compute_times) < 200_000:
+            self.compute_times.append(dt)
+        st.t = now
+        st.stick = stick
+        st.session = lk.state
+        st.compute_s = dt
+        if tick is not None:
+            st.lateness_s = tick.lateness
+            st.skipped += tick.skipped
+        return st
+
+    def run(self, until: float | None = None, stop=None) -> None:
+        """Tick until host time `until` (s since the loop started) or `stop()` is true."""
+        t0 = self.scheduler.t0
+        while True:
+            tick = self.scheduler.wait()
+            self.step(tick)
+            if until is not None and tick.now - t0 >= until:
+                return
+            if stop is not None and stop():
+                return
+
+    def shutdown(self) -> None:
+        """Hold and give the session up (the fins keep their last setpoint)."""
+        try:
+            self.link.release()
+        finally:
+            if self.log is not None:
+                self.log.note("pilot stopped")

@@ -146,6 +146,8 @@ class Renderer:
         for f in ol["floats"]:
             _poly(img, cam, to_world(f, pose), 0.0, FLOAT_BGR)
         for name in ("left_fin", "right_fin"):
+            if len(ol[name]) < 2:
+                continue
             _poly(img, cam, to_world(ol[name], pose), 0.0, FIN_BGR, filled=False, thickness=2)
         q = rm.size * 0.8
         plate = np.array([[q, q], [q, -q], [-q, -q], [-q, q]]) + np.asarray(rm.offset)

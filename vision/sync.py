@@ -1,0 +1,294 @@
+"""Synchronise video time with pilot-log time.
+
+Units: s. The result maps video time to log time: t_log = offset + (1 + drift) t_video
+(offset s, drift dimensionless; the video clock runs at (1 + drift) log seconds/second).
+
+Methods, in order of preference:
+1. LED: the firmware flashes the `[led_sync]` pattern of `shared/protocol.toml` (bits,
+   bit_period_s) when the pilot logs a `sync` record. The LED's brightness is sampled per
+   frame (at the deck LED's body-frame position from the marker file, following the
+   track; or in a given image region; or, with neither, at the deck pixel whose red
+   excess varies most), binarised, and matched against the pattern by normalised
+   correlation over candidate start times; the centre of the best plateau is the start.
+   One event gives the offset, two or more also the drift. The offset includes the
+   pilot-to-LED latency (link + firmware tick), a few tens of ms.
+2. Cross-correlation: the tracked speed and yaw rate against those the model predicts
+   from the logged commands (shared.dynamics), best lag by normalised correlation.
+3. Manual: --offset SECONDS.
+The result states the method and a confidence (the correlation at the optimum, and for
+cross-correlation how much the best peak stands out).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any
+
+import cv2
+import numpy as np
+
+from amoebot.shared.errors import AmoebotError, FileFormatError
+from amoebot.vision.markers import write_json_atomic
+
+FORMAT = "amoebot-vision-sync"
+VERSION = 1
+FALLBACK_BITS = (1, 0, 1, 1, 0, 0, 1, 1, 1, 0, 0, 0, 1, 0, 1, 1)
+FALLBACK_PERIOD_S = 0.1
+
+
+class SyncError(AmoebotError):
+    """Video and log could not be matched."""
+
+
+def led_pattern() -> tuple[np.ndarray, float]:
+    """(bits, bit_period_s) of the firmware's sync flash, from shared/protocol.toml."""
+    try:
+        text = resources.files("amoebot.shared").joinpath("protocol.toml").read_text("utf-8")
+        spec = tomllib.loads(text)["led_sync"]
+        return np.asarray(spec["bits"], dtype=float), float(spec["bit_period_s"])
+    except (FileNotFoundError, KeyError, tomllib.TOMLDecodeError):
+        return np.asarray(FALLBACK_BITS, dtype=float), FALLBACK_PERIOD_S
+
+
+@dataclass
+class SyncResult:
+    method: str
+    offset_s: float
+    drift: float = 0.0
+    confidence: float = 0.0
+    detail: dict[str, Any] = field(default_factory=dict)
+
+    def to_log(self, t_video: Any) -> np.ndarray:
+        return self.offset_s + (1.0 + self.drift) * np.asarray(t_video, dtype=float)
+
+    def to_video(self, t_log: Any) -> np.ndarray:
+        return (np.asarray(t_log, dtype=float) - self.offset_s) / (1.0 + self.drift)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"format": FORMAT, "version": VERSION,
+                "units": {"offset_s": "s", "drift": "1"},
+                "relation": "t_log = offset_s + (1 + drift) * t_video",
+                "method": self.method, "offset_s": self.offset_s, "drift": self.drift,
+                "confidence": self.confidence, **self.detail}
+
+    def save(self, path: str) -> None:
+        write_json_atomic(path, self.to_json())
+
+    def summary(self) -> str:
+        return (f"sync by {self.method}: t_log = {self.offset_s:+.4f} s + "
+                f"(1 {self.drift:+.2e}) t_video, confidence {self.confidence:.2f}")
+
+
+def load_sync(path: str) -> SyncResult:
+    import json
+    from pathlib import Path
+
+    try:
+        d = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise FileFormatError(f"{path}: cannot read sync file ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise FileFormatError(f"{path}: not a sync file (format must be {FORMAT!r})")
+    try:
+        return SyncResult(str(d["method"]), float(d["offset_s"]), float(d.get("drift", 0.0)),
+                          float(d.get("confidence", 0.0)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FileFormatError(f"{path}: missing or bad field {exc} (offset_s in s)") from None
+
+
+# ----------------------------------------------------------------------------- LED
+
+
+def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, int] | None
+               = None, progress: bool = False) -> tuple[np.ndarray, np.ndarray, str]:
+    """(t video s, brightness per frame, how it was sampled). Brightness is the LED's
+    red excess R - (G + B) / 2 (grey levels)."""
+    from amoebot.vision.progress import progress_bar
+    from amoebot.vision.video import VideoReader
+
+    rm = cal.layout.robot if cal is not None else None
+    how = ""
+    if region is None:
+        if track is None or cal is None:
+            raise SyncError("LED sync needs --led-region or a track and its calibration")
+        if rm.led is not None:
+            g = np.linspace(-0.006, 0.006, 5)
+            body = np.array(np.meshgrid(g, g)).reshape(2, -1).T + np.asarray(rm.led)
+            how = f"deck LED at body ({rm.led[0]:.3f}, {rm.led[1]:.3f}) m, following the track"
+        else:
+            g = np.linspace(-0.12, 0.12, 25)
+            body = np.array(np.meshgrid(g, g)).reshape(2, -1).T + np.asarray(rm.offset)
+            how = "automatic search over the deck (pixel of largest red-excess variation)"
+    ts, vals = [], []
+    with VideoReader(video) as vr, progress_bar("LED", vr.frame_count or None,
+                                                  enabled=progress) as advance:
+        for i, t, frame in vr.frames():
+            f = frame.astype(np.float32)
+            red = f[..., 2] - 0.5 * (f[..., 0] + f[..., 1])
+            if region is not None:
+                x, y, w, h = region
+                patch = red[y:y + h, x:x + w]
+                if patch.size == 0:
+                    raise SyncError(f"--led-region {region} lies outside the "
+                                    f"{frame.shape[1]}x{frame.shape[0]} px frame")
+                vals.append(np.array([float(np.percentile(patch, 90))]))
+            else:
+                k = min(i, track.n - 1)
+                th = track["theta"][k]
+                c, s = np.cos(th), np.sin(th)
+                xy = body @ np.array([[c, s], [-s, c]]) + [track["x"][k], track["y"][k]]
+                uv = cal.image_point(xy, rm.height).astype(np.float32)
+                v = cv2.remap(red, uv[:, 0:1], uv[:, 1:2], cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+                vals.append(v.reshape(-1))
+            ts.append(t)
+            advance()
+    V = np.array(vals)
+    if region is None and rm.led is None:
+        j = int(np.argmax(V.std(axis=0)))
+        sig = V[:, j]
+        how += f" (body {body[j][0]:.3f}, {body[j][1]:.3f} m)"
+    else:
+        sig = V.max(axis=1) if region is None else V[:, 0]
+    return np.array(ts), sig, how
+
+
+def _binarise(sig: np.ndarray) -> tuple[np.ndarray, float]:
+    lo, hi = np.percentile(sig, [5, 95])
+    return (sig > (lo + hi) / 2).astype(float), float(hi - lo)
+
+
+def find_pattern(t: np.ndarray, on: np.ndarray, bits: np.ndarray, period: float,
+                 step: float = 0.001, min_score: float = 0.8, max_events: int = 50
+                 ) -> list[tuple[float, float]]:
+    """Start times (video s) of the pattern in the binary LED signal, with their scores
+    (Pearson correlation of the frames inside the pattern with the pattern), best first."""
+    T = len(bits) * period
+    dt = float(np.median(np.diff(t)))
+    cands = np.arange(t[0] - 0.5 * dt, t[-1] - T + dt, step)
+    if len(cands) == 0:
+        return []
+    n_in = int(np.ceil(T / dt)) + 2
+    scores = np.full(len(cands), -1.0)
+    for c0 in range(0, len(cands), 4096):   # chunks keep memory small on long videos
+        cs = cands[c0:c0 + 4096]
+        i0 = np.searchsorted(t, cs)
+        idx = i0[:, None] + np.arange(n_in)[None, :]
+        valid = idx < len(t)
+        idx = np.minimum(idx, len(t) - 1)
+        tau = t[idx] - cs[:, None]
+        valid &= (tau >= 0) & (tau < T)
+        tmpl = bits[np.clip((tau / period).astype(int), 0, len(bits) - 1)]
+        x = np.where(valid, on[idx], 0.0)
+        y = np.where(valid, tmpl, 0.0)
+        n = valid.sum(axis=1)
+        mx = x.sum(axis=1) / np.maximum(n, 1)
+        my = y.sum(axis=1) / np.maximum(n, 1)
+        cov = (np.where(valid, (x - mx[:, None]) * (y - my[:, None]), 0)).sum(axis=1)
+        vx = (np.where(valid, (x - mx[:, None]) ** 2, 0)).sum(axis=1)
+        vy = (np.where(valid, (y - my[:, None]) ** 2, 0)).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = cov / np.sqrt(vx * vy)
+        scores[c0:c0 + 4096] = np.where(np.isfinite(r), r, -1.0)
+    events = []
+    s = scores.copy()
+    while len(events) < max_events:
+        k = int(np.argmax(s))
+        best = s[k]
+        if best < min_score:
+            break
+        # the plateau of equal score around k: its centre is the best estimate
+        lo = k
+        while lo > 0 and scores[lo - 1] >= best - 1e-9:
+            lo -= 1
+        hi = k
+        while hi + 1 < len(scores) and scores[hi + 1] >= best - 1e-9:
+            hi += 1
+        events.append((float((cands[lo] + cands[hi]) / 2), float(best)))
+        s[np.abs(cands - cands[k]) < T] = -1.0
+    return events
+
+
+def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
+             bits: np.ndarray | None = None, period: float | None = None) -> SyncResult:
+    if bits is None or period is None:
+        bits, period = led_pattern()
+    on, contrast = _binarise(sig)
+    if contrast < 10:
+        raise SyncError(f"the LED signal hardly changes (contrast {contrast:.1f} grey levels): "
+                        "LED not in view, region wrong, or no sync flash in this video")
+    events = sorted(find_pattern(t, on, bits, period))
+    if not events:
+        raise SyncError("no LED sync pattern found in the video")
+    if len(t_log_events) == 0:
+        raise SyncError("the log has no sync record to match the LED flashes with")
+    n = min(len(events), len(t_log_events))
+    tv = np.array([e[0] for e in events[:n]])
+    tl = np.asarray(t_log_events[:n], dtype=float)
+    if n >= 2 and tv[-1] - tv[0] > 1.0:
+        b, a = np.polyfit(tv, tl, 1)
+        drift = b - 1.0
+        offset = a
+    else:
+        drift, offset = 0.0, float(np.mean(tl - tv))
+    resid = tl - (offset + (1 + drift) * tv)
+    conf = float(min(e[1] for e in events[:n]))
+    return SyncResult("led", float(offset), float(drift), conf, {
+        "led_events_video_s": tv.tolist(), "sync_events_log_s": tl.tolist(),
+        "residual_s": resid.tolist(), "events_found_video": len(events),
+        "events_in_log": len(t_log_events),
+        "pattern": {"bits": bits.astype(int).tolist(), "bit_period_s": period}})
+
+
+# ---------------------------------------------------------------- cross-correlation
+
+
+def _norm(x: np.ndarray) -> np.ndarray:
+    x = x - np.mean(x)
+    s = np.std(x)
+    return x / s if s > 0 else x * 0
+
+
+def sync_xcorr(track: Any, pred_t: np.ndarray, pred_speed: np.ndarray,
+               pred_omega: np.ndarray, max_lag_s: float | None = None, fs: float = 20.0
+               ) -> SyncResult:
+    """Offset that best aligns the tracked speed and yaw rate with the predicted ones."""
+    tv = track["t"]
+    speed_v = np.hypot(track["vx"], track["vy"])
+    omega_v = track["omega"]
+    dur_v, dur_p = tv[-1] - tv[0], pred_t[-1] - pred_t[0]
+    if dur_v < 2.0 or dur_p < 2.0:
+        raise SyncError("cross-correlation needs at least 2 s of track and of log")
+    gv = np.arange(tv[0], tv[-1], 1 / fs)
+    gp = np.arange(pred_t[0], pred_t[-1], 1 / fs)
+    a_s, a_w = _norm(np.interp(gv, tv, speed_v)), _norm(np.interp(gv, tv, omega_v))
+    b_s, b_w = _norm(np.interp(gp, pred_t, pred_speed)), _norm(np.interp(gp, pred_t,
+                                                                           pred_omega))
+    # offset = t_log - t_video; lag L (samples): video sample i <-> log sample i + L
+    full_s = np.correlate(b_s, a_s, mode="full")
+    full_w = np.correlate(b_w, a_w, mode="full")
+    lags = np.arange(-(len(a_s) - 1), len(b_s))
+    overlap = np.minimum(len(a_s), len(b_s) - lags) - np.maximum(0, -lags)
+    ok = overlap >= max(0.5 * min(len(a_s), len(b_s)), fs * 2)
+    offs = gp[0] - gv[0] + lags / fs
+    if max_lag_s is not None:
+        ok &= np.abs(offs) <= max_lag_s
+    if not ok.any():
+        raise SyncError("no admissible lag for the cross-correlation")
+    score = np.where(ok, (full_s + full_w) / (2 * np.maximum(overlap, 1)), -np.inf)
+    k = int(np.argmax(score))
+    best = score[k]
+    # parabolic refinement of the peak
+    off = offs[k]
+    if 0 < k < len(score) - 1 and np.isfinite(score[k - 1]) and np.isfinite(score[k + 1]):
+        den = score[k - 1] - 2 * best + score[k + 1]
+        if den < 0:
+            off += 0.5 * (score[k - 1] - score[k + 1]) / den / fs
+    away = np.abs(offs - offs[k]) > 1.0
+    second = float(np.max(score[ok & away])) if np.any(ok & away) else -1.0
+    conf = float(np.clip(best, 0, 1) * np.clip((best - second) / max(best, 1e-9) * 2, 0, 1))
+    return SyncResult("cross-correlation", float(off), 0.0, conf, {
+        "peak_correlation": float(best), "second_peak": second,
+        "signals": "tracked speed and yaw rate vs. model prediction from the logged windows"})

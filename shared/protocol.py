@@ -40,6 +40,7 @@ from importlib import resources
 from typing import Any, ClassVar
 
 import numpy as np
+
 from amoebot.shared.errors import AmoebotError
 
 _FMT = {"u8": "B", "u16": "H", "u32": "I", "u64": "Q", "i16": "h"}
@@ -172,8 +173,9 @@ def decode_payload(msg_name: str, payload: bytes) -> dict[str, Any]:
             raise ProtocolError("bad_length", f"{msg_name} payload {len(payload)} bytes for "
                                 f"{n} points (expected {fixed + n * size})")
         raw["points"] = [
-            dict(zip([f["name"] for f in rep["fields"]],
-                     struct.unpack_from(rfmt, payload, fixed + i * size), strict=True))
+            {f["name"]: _check_raw(msg_name, f, v) for f, v in
+             zip(rep["fields"], struct.unpack_from(rfmt, payload, fixed + i * size),
+                 strict=True)}
             for i in range(n)
         ]
     elif len(payload) != fixed:

@@ -51,15 +51,16 @@ bool d_ok(uint16_t r) {
 }  // namespace
 
 uint8_t parse_window(const Header& h, WindowMsg* m) {
+  // Same order as shared/protocol.py: fixed part, field ranges, exact length, points.
   if (h.length < kSizeWindow) return kReasonBadLength;
   const uint8_t* p = h.payload;
   const uint8_t count = p[kOffWindowCount];
-  if (h.length != kSizeWindow + uint32_t(count) * kSizeWindowPoint) return kReasonBadLength;
-  if (count < kMinWindowCount || count > kMaxWindowCount) return kReasonOutOfRange;
   const uint32_t period = get_u32(p + kOffWindowPeriod);
-  if (period < kMinWindowPeriod || period > kMaxWindowPeriod) return kReasonOutOfRange;
   const uint8_t flags = p[kOffWindowFlags];
+  if (period < kMinWindowPeriod || period > kMaxWindowPeriod) return kReasonOutOfRange;
   if (flags & ~1u) return kReasonOutOfRange;
+  if (count < kMinWindowCount || count > kMaxWindowCount) return kReasonOutOfRange;
+  if (h.length != kSizeWindow + uint32_t(count) * kSizeWindowPoint) return kReasonBadLength;
   m->start_us = get_u64(p + kOffWindowStart);
   m->period_us = period;
   m->relative = (flags & 1u) != 0;

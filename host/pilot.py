@@ -58,6 +58,9 @@ class PilotLoop:
         self._torque_sent = False
         self._last_stick: tuple[float, float] | None = None
         self.link.on_event = self._event
+        self.poll_s = 0.01
+        self.on_poll = None   # e.g. the console's input handling between ticks
+        self.reclaim_after_s = 1.5
 
     def _event(self, text: str) -> None:
         self.status_.events.append(text)
@@ -83,6 +86,15 @@ class PilotLoop:
                                      and now - self._claimed_at > 0.5):
             lk.claim(self.takeover)
             self._claimed_at = now
+        age = lk.stats.telemetry_age(now)
+        if lk.state == "granted" and age is not None and age > self.reclaim_after_s \
+                and (self._claimed_at is None or now - self._claimed_at > self.reclaim_after_s):
+            # Silent robot (link cut, or it rebooted and forgot us): ask again, and
+            # re-enable torque once it answers.
+            lk.claim(self.takeover)
+            self._claimed_at = now
+            self._torque_sent = False
+            self.planner.reset()
         if lk.state == "granted" and not self._torque_sent:
             lk.torque(True)
             self._torque_sent = True
@@ -94,7 +106,7 @@ class PilotLoop:
         lk = self.link
         lk.poll()
         self._session(now)
-        stick = self.source.read(now)
+        stick = self.source.read(now - self.scheduler.t0)   # sources count from the start
         f, w = stick.forward, stick.rotation
         if self.log is not None and (f, w) != self._last_stick:
             self.log.joystick(f, w)   # changes only: 10 Hz of identical samples says nothing
@@ -124,13 +136,27 @@ class PilotLoop:
             st.skipped += tick.skipped
         return st
 
+    def wait_polling(self) -> Tick:
+        """Wait for the next deadline, draining the link every `poll_s` meanwhile (as a
+        receive thread would), so RTT and telemetry age are not quantised to 100 ms."""
+        deadline = self.scheduler.next_deadline()
+        while True:
+            now = self.clock.now()
+            if deadline - now <= self.poll_s:
+                break
+            self.clock.sleep_until(min(deadline, now + self.poll_s))
+            self.link.poll()
+            if self.on_poll is not None:
+                self.on_poll()
+        return self.scheduler.wait()
+
     def run(self, until: float | None = None, stop=None) -> None:
         """Tick until host time `until` (s since the loop started) or `stop()` is true."""
         t0 = self.scheduler.t0
         while True:
-            tick = self.scheduler.wait()
+            tick = self.wait_polling()
             self.step(tick)
-            if until is not None and tick.now - t0 >= until:
+            if until is not None and tick.now - t0 >= until - 1e-9:
                 return
             if stop is not None and stop():
                 return

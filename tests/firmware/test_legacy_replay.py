@@ -142,7 +142,7 @@ def test_malformed_legacy_is_counted_never_executed(case):
 
 
 def test_legacy_refused_while_a_v2_pilot_holds_the_session(driven):
-    core, pilot = driven
+    core, _pilot = driven
     traj = VEC["sequence"][3]
     core.deliver(PORT_LEGACY, bytes.fromhex(traj["send"]), 0.2)
     replies = _legacy_out(core)

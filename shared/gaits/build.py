@@ -47,18 +47,19 @@ class BuildOptions:
     order: int = 4
     pacing_order: int = 4
     quick: bool = False
-    n_steps_kinematic: int = 128
-    n_steps_dynamic: int = 128
-    kin_maxiter: int = 60
-    pacing_maxiter: int = 12
+    n_steps_kinematic: int = 64     # optimiser; results re-checked for convergence
+    n_steps_dynamic: int = 64       # optimiser; predictions use n_steps_predict
+    n_steps_predict: int = 128
+    kin_maxiter: int = 50
+    pacing_maxiter: int = 10
     pacing_starts: int = 2
     validate: bool = True
 
     @classmethod
     def quick_options(cls, resolution: int = 11) -> BuildOptions:
-        return cls(resolution=resolution, quick=True, n_steps_kinematic=96,
-                   n_steps_dynamic=64, kin_maxiter=10, pacing_maxiter=2, pacing_starts=1,
-                   validate=False)
+        return cls(resolution=resolution, quick=True, n_steps_kinematic=64,
+                   n_steps_dynamic=48, n_steps_predict=64, kin_maxiter=10,
+                   pacing_maxiter=2, pacing_starts=1, validate=False)
 
 
 class Progress:
@@ -217,7 +218,7 @@ def predict_stage(robot: Robot, mq: AmoebotModel, recs: dict[str, dict[str, Any]
         if rec["fourier"] is None:
             continue
         sim = dynamic.PhaseSimulator(mq, rec["fourier"], robot.r_min, robot.r_max,
-                                     robot.shape_speed_max, opt.n_steps_dynamic)
+                                     robot.shape_speed_max, opt.n_steps_predict)
         out = sim.run(np.stack([rec["pacing"], const]))
         src, ops = symmetry.DERIVED[name]
         kin = base[src]["kinematic"]

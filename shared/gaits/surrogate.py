@@ -38,7 +38,7 @@ class LinearDragSurrogate:
             Dm = AmoebotModel(robot, coeffs, parts=(part,)).linear_drag_matrix(r)
             entries = []
             for i in range(6):
-                for j in range(6):
+                for j in range(i, 6):  # D is symmetric: interpolate the upper triangle
                     vals = Dm[..., i, j]
                     if np.max(np.abs(vals)) > 0:
                         entries.append((i, j, RectBivariateSpline(a, D, vals, kx=3, ky=3)))
@@ -53,7 +53,10 @@ class LinearDragSurrogate:
         out = np.broadcast_to(self._floats, (flat.shape[0], 6, 6)).copy()
         for col, entries in enumerate(self._splines):
             for i, j, sp in entries:
-                out[:, i, j] += sp.ev(flat[:, col], flat[:, 2])
+                val = sp.ev(flat[:, col], flat[:, 2])
+                out[:, i, j] += val
+                if i != j:
+                    out[:, j, i] += val
         return out.reshape(*lead, 6, 6)
 
     def motility_and_metric(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ deck plate with the ArUco marker at its height above the water, LED), then degra
 way a real camera degrades it: motion blur (sub-frame averaging over the exposure),
 a lighting gradient, lens distortion (cv2.remap), sensor noise, occasional glare that
 washes the deck marker out (a dropped detection) and occlusions (a hand over the robot).
-The default codec is FFV1 (lossless) so ground-truth tests measure the tracker, not the
+The default codec is HuffYUV (HFYU, lossless, fast to decode) so ground-truth tests measure the tracker, not the
 codec. Frame k is the exposure centred on t0 + k / fps.
 """
 
@@ -49,7 +49,7 @@ class RenderOptions:
     blur_samples: int = 4
     dropout: float = 0.0                        # fraction of frames with glare on the marker
     occlusions: list[tuple[float, float]] = field(default_factory=list)  # (t0, t1) s
-    codec: str = "FFV1"
+    codec: str = "HFYU"
     seed: int = 0
     t_start: float | None = None
     t_end: float | None = None

@@ -43,6 +43,7 @@ _ABI_VERSION = 1
 _US = 1_000_000
 FATAL_STACK_OVERFLOW = 1
 FATAL_MALLOC_FAILED = 2
+FATAL_RTOS = 3
 
 
 class FirmwareBuildError(AmoebotError):
@@ -234,7 +235,7 @@ class FirmwareCore:
         return out
 
     def report_fatal(self, code: int) -> None:
-        """What the HAL's FreeRTOS hooks do (FATAL_STACK_OVERFLOW / FATAL_MALLOC_FAILED)."""
+        """Mirror a FreeRTOS fatal hook (FATAL_STACK_OVERFLOW, FATAL_MALLOC_FAILED, FATAL_RTOS)."""
         _lib().amb_report_fatal(self._p, int(code))
 
     def set_ap_up(self, up: bool = True) -> None:

@@ -61,7 +61,8 @@ uint32_t amb_rejected(const void* core, uint32_t reason) {
   return reason < amb::cfg::kReasonCount ? C(core)->rejected(uint8_t(reason)) : 0u;
 }
 void amb_report_fatal(void* core, int32_t code) {
-  if (code == amb::kFatalStackOverflow || code == amb::kFatalMallocFailed)
+  if (code == amb::kFatalStackOverflow || code == amb::kFatalMallocFailed ||
+      code == amb::kFatalRtos)
     C(core)->report_fatal(static_cast<amb::FatalFault>(code));
 }
 void amb_set_ap_up(void* core, int32_t up) { C(core)->set_ap_up(up != 0); }

@@ -189,23 +189,25 @@ constexpr uint32_t kLedCodeBitPeriodUs = 100000;
 enum LedCode : uint8_t {
   kLedStackOverflow = 0,
   kLedMallocFailed = 1,
-  kLedFault = 2,
-  kLedFailsafe = 3,
-  kLedPilotConnected = 4,
-  kLedApUp = 5,
-  kLedBoot = 6,
-  kLedCodeCount = 7
+  kLedRtosFatal = 2,
+  kLedFault = 3,
+  kLedFailsafe = 4,
+  kLedPilotConnected = 5,
+  kLedApUp = 6,
+  kLedBoot = 7,
+  kLedCodeCount = 8
 };
-constexpr uint8_t kLedCodeMaxLen = 20;
-constexpr uint8_t kLedCodeLen[kLedCodeCount] = {20, 16, 12, 10, 1, 10, 2};
+constexpr uint8_t kLedCodeMaxLen = 16;
+constexpr uint8_t kLedCodeLen[kLedCodeCount] = {14, 12, 16, 16, 10, 1, 10, 2};
 constexpr uint8_t kLedCodeBits[kLedCodeCount][kLedCodeMaxLen] = {
-  {1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0},
-  {1, 1, 1, 0, 1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
-  {1, 0, 1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
-  {1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
-  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
-  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
-  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 0, 1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
 };
 
 // ---- legacy TCP protocol (LEGACY-PROTOCOL.md)

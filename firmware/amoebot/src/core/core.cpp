@@ -300,6 +300,7 @@ uint8_t Core::led_code() const {
   const uint32_t f = flags();
   if (fatal_ == kFatalStackOverflow) return kLedStackOverflow;
   if (fatal_ == kFatalMallocFailed) return kLedMallocFailed;
+  if (fatal_ == kFatalRtos) return kLedRtosFatal;
   if (f & (kFlagServoLeftLost | kFlagServoRightLost | kFlagServoLeftStuck | kFlagServoRightStuck))
     return kLedFault;
   if (failsafe_) return kLedFailsafe;

@@ -25,7 +25,13 @@
 namespace amb {
 
 enum PortKind : uint8_t { kPortUdp = 0, kPortLegacy = 1 };
-enum FatalFault : uint8_t { kFatalNone = 0, kFatalStackOverflow = 1, kFatalMallocFailed = 2 };
+// Fatal faults (FreeRTOS hooks); on the board the library blinks them itself.
+enum FatalFault : uint8_t {
+  kFatalNone = 0,
+  kFatalStackOverflow = 1,
+  kFatalMallocFailed = 2,
+  kFatalRtos = 3
+};
 
 struct Shape {
   float a_l, a_r, d;

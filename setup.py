@@ -10,14 +10,14 @@ from glob import glob
 
 from setuptools import Extension, setup
 
-CORE_SOURCES = sorted(glob("firmware/amoebot/src/core/*.cpp")) + ["firmware/host/c_api.cpp"]
+CORE_SOURCES = [*sorted(glob("firmware/amoebot/src/core/*.cpp")), "firmware/host/c_api.cpp"]
 
 setup(
     ext_modules=[
         Extension(
             "amoebot.firmware._core",
             sources=CORE_SOURCES,
-            depends=sorted(glob("firmware/amoebot/src/core/*.h")) + ["firmware/host/c_api.h"],
+            depends=[*sorted(glob("firmware/amoebot/src/core/*.h")), "firmware/host/c_api.h"],
             language="c++",
             extra_compile_args=["-std=c++17", "-fno-exceptions", "-fno-rtti", "-O2"],
             py_limited_api=False,

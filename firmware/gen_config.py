@@ -134,7 +134,8 @@ def render(robot: Robot, spec: dict[str, Any]) -> str:
                    if f["name"] == "result")["enum"]
     lines += ["", "// ---- session results"]
     lines += [f"constexpr uint8_t kSession{_camel(r)} = {i};" for i, r in enumerate(results)]
-    lines += ["", "// ---- reject reasons (index of the telemetry counter)", "enum Reason : uint8_t {"]
+    lines += ["", "// ---- reject reasons (index of the telemetry counter)",
+              "enum Reason : uint8_t {"]
     lines += [f"  kReason{_camel(r)} = {i}," for i, r in enumerate(spec["reasons"]["names"])]
     lines += [f"  kReasonCount = {len(spec['reasons']['names'])}", "};", "",
               "// ---- telemetry flag bits"]

@@ -77,12 +77,16 @@ def _partials(a, b, C, d):
 
 
 def _b_lower(a, C, d):
-    """Root of L1(a, b) = 0 in b: the smallest feasible rear angle (front straight vanishes)."""
+    """Root of L1(a, b) = 0 in b: the smallest feasible rear angle (front straight vanishes).
+
+    b is small there (d << C), so the linearised root is an excellent start and three
+    Newton steps reach machine precision.
+    """
     ca = np.cos(a)
     b = d * (1.0 - ca) / (C - d * a)
-    for _ in range(8):
+    for _ in range(3):
         free = C - d * (a + b)
-        N = free * np.sin(b) + d * ca - d * np.cos(b)
+        N = free * np.sin(b) + d * (ca - np.cos(b))
         b = b - N / (free * np.cos(b))
     return b
 
@@ -104,14 +108,16 @@ def solve_fin(a, D, C: float, d: float, *, check: bool = False) -> FinSolution:
     D_s = np.where(ok, D, 0.2 * C)
 
     lo = _b_lower(a_s, C, d)
-    hi = np.full_like(lo, np.pi - 1e-9)
-    D_lo = _lengths(a_s, lo, C, d)[-1]  # largest reachable D (L1 = 0)
-    D_hi = _lengths(a_s, hi, C, d)[-1]  # smallest D before the rear folds over
+    hi = np.full_like(lo, np.pi)
+    sa, ca = np.sin(a_s), np.cos(a_s)
+    # largest reachable D (L1 = 0 at b_lo) and smallest (rear folded back, b = pi)
+    D_lo = d * (sa + np.sin(lo)) + (C - d * (a_s + lo)) * np.cos(lo)
+    L1_pi = d * (1.0 + ca) / sa
+    D_hi = L1_pi * ca + d * sa - (C - d * (a_s + np.pi) - L1_pi)
     ok &= (D_s <= D_lo) & (D_s >= D_hi) & np.isfinite(lo)
     # Start from the chord between the bracket ends, then bracketed Newton on D(a, b) = D.
     span = np.where(ok, D_lo - D_hi, 1.0)
     b = lo + (hi - lo) * np.clip((D_lo - D_s) / span, 0.0, 1.0)
-    sa, ca = np.sin(a_s), np.cos(a_s)
     fixed = d * sa - D_s  # terms of D(a, b) - D that do not depend on b
     Cda = C - d * a_s
     for _ in range(_NEWTON_ITERS):
@@ -166,12 +172,47 @@ def solve_fin(a, D, C: float, d: float, *, check: bool = False) -> FinSolution:
     )
 
 
+def second_directional(sol: FinSolution, u_a, u_D, C: float, d: float):
+    """Second derivatives of b and L1 along the shape direction (u_a, u_D): (b'', L1'').
+
+    Implicit function theorem on F(a, b) = D(a, b) − D = 0 (F_D = −1, no D in F):
+    b'' = −(F_aa u_a² + 2 F_ab u_a b' + F_bb b'²) / F_b. The second partials of the explicit
+    functions D(a, b) and L1(a, b) come from central differences of their analytic first
+    partials (per sample, not per point), accurate to ~1e-10 relative.
+    """
+    a, b = sol.a, sol.b
+    u_a = np.asarray(u_a, dtype=float)
+    u_D = np.asarray(u_D, dtype=float)
+    ok = sol.feasible
+    a = np.where(ok, a, 1.0)
+    b = np.where(ok, b, 0.5)
+    h = 1e-6
+    _, _, _, L1a_p, L1b_p, _, _, Da_p, Db_p = _partials(a + h, b, C, d)
+    _, _, _, L1a_m, L1b_m, _, _, Da_m, Db_m = _partials(a - h, b, C, d)
+    _, _, _, L1a_bp, L1b_bp, _, _, Da_bp, Db_bp = _partials(a, b + h, C, d)
+    _, _, _, L1a_bm, L1b_bm, _, _, Da_bm, Db_bm = _partials(a, b - h, C, d)
+    _, _, _, _, L1_b, _, _, _, D_b = _partials(a, b, C, d)
+    F_aa = (Da_p - Da_m) / (2 * h)
+    F_bb = (Db_bp - Db_bm) / (2 * h)
+    F_ab = 0.5 * ((Da_bp - Da_bm) + (Db_p - Db_m)) / (2 * h)
+    L1_aa = (L1a_p - L1a_m) / (2 * h)
+    L1_bb = (L1b_bp - L1b_bm) / (2 * h)
+    L1_ab = 0.5 * ((L1a_bp - L1a_bm) + (L1b_p - L1b_m)) / (2 * h)
+    b1 = sol.db_da * u_a + sol.db_dD * u_D
+    b2 = -(F_aa * u_a**2 + 2 * F_ab * u_a * b1 + F_bb * b1**2) / D_b
+    L1_2 = L1_aa * u_a**2 + 2 * L1_ab * u_a * b1 + L1_bb * b1**2 + L1_b * b2
+    return np.where(ok, b2, 0.0), np.where(ok, L1_2, 0.0)
+
+
 @dataclass(frozen=True)
 class FinPoints:
     """Points along the fin at arclengths ``s`` (fin frame), with shape derivatives.
 
     ``pos`` (..., n, 2) in (u, v); ``phi`` (..., n) the tangent angle from the u axis;
-    ``dpos_da``/``dpos_dD`` (..., n, 2) and ``dphi_da``/``dphi_dD`` (..., n).
+    ``dpos_da``/``dpos_dD`` (..., n, 2) and ``dphi_da``/``dphi_dD`` (..., n). With a
+    direction ``u`` = (u_a, u_D), also ``pos2`` (..., n, 2) and ``phi2`` (..., n): the
+    second derivatives along u (for a motion with shape velocity u, the part of the point's
+    acceleration that does not come from the shape acceleration).
     """
 
     s: np.ndarray
@@ -181,54 +222,74 @@ class FinPoints:
     dpos_dD: np.ndarray
     dphi_da: np.ndarray
     dphi_dD: np.ndarray
+    pos2: np.ndarray | None = None
+    phi2: np.ndarray | None = None
 
 
-def fin_points(sol: FinSolution, s, C: float, d: float) -> FinPoints:
-    """Pose of the tape at arclengths ``s`` (m from the front connection, shape (n,))."""
+def fin_points(sol: FinSolution, s, C: float, d: float, direction=None) -> FinPoints:
+    """Pose of the tape at arclengths ``s`` (m from the front connection, shape (n,)).
+
+    The tape is material: the point at arclength s is the same piece of tape for every
+    shape, moving from the front straight through the buckle arc as L1 changes.
+    """
     s = np.asarray(s, dtype=float)
     e = (Ellipsis, None)  # broadcast solution fields against the n points
     a, D, L1, L2, b = sol.a[e], sol.D[e], sol.L1[e], sol.L2[e], sol.b[e]
     ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
-    da = np.ones_like(a)
+    m1 = s <= L1
+    m3 = s >= L1 + L2
+
+    def pick(x1, x2, x3):
+        return np.where(m1, x1, np.where(m3, x3, x2))
+
+    back = C - s
+    phi_arc = a - (s - L1) / d
+    cp, sp = np.cos(phi_arc), np.sin(phi_arc)
+    cx = L1 * ca + d * sa  # buckle centre
+    cy = L1 * sa - d * ca
+    pos = np.stack(
+        [pick(s * ca, cx - d * sp, D - back * cb), pick(s * sa, cy + d * cp, back * sb)], -1
+    )
+    phi = pick(a, phi_arc, -b)
+
     dL1 = (sol.dL1_da[e], sol.dL1_dD[e])
     dbq = (sol.db_da[e], sol.db_dD[e])
-    daq = (da, np.zeros_like(a))
-    dDq = (np.zeros_like(a), np.ones_like(a))
-
-    seg1 = s <= L1
-    seg3 = s >= L1 + L2
-    # front straight
-    p1 = np.stack([s * ca, s * sa], -1)
-    # arc: heading phi = a - (s - L1)/d about the buckle centre
-    phi_arc = a - (s - L1) / d
-    cphi, sphi = np.cos(phi_arc), np.sin(phi_arc)
-    centre = np.stack([L1 * ca + d * sa, L1 * sa - d * ca], -1)
-    p2 = centre + d * np.stack([-sphi, cphi], -1)
-    # rear straight, measured back from the rear connection at (D, 0)
-    back = C - s
-    p3 = np.stack([D - back * cb, back * sb], -1)
-
-    pos = np.where(seg1[..., None], p1, np.where(seg3[..., None], p3, p2))
-    phi = np.where(seg1, a, np.where(seg3, -b, phi_arc))
-
     dpos, dphi = [], []
     for q in range(2):
-        # straight 1 depends on a only
-        d1 = np.stack([-s * sa, s * ca], -1) * daq[q][..., None]
-        # arc: position as a function of (a, L1); phi depends on both
-        dphi_arc = daq[q] + dL1[q] / d
-        dc = np.stack(
-            [
-                (dL1[q] * ca - L1 * sa * daq[q]) + d * ca * daq[q],
-                (dL1[q] * sa + L1 * ca * daq[q]) + d * sa * daq[q],
-            ],
-            -1,
+        da = 1.0 if q == 0 else 0.0
+        dD = 1.0 - da
+        dphi_arc = da + dL1[q] / d
+        dcx = dL1[q] * ca - L1 * sa * da + d * ca * da
+        dcy = dL1[q] * sa + L1 * ca * da + d * sa * da
+        dx = pick(-s * sa * da, dcx - d * cp * dphi_arc, dD + back * sb * dbq[q])
+        dy = pick(s * ca * da, dcy - d * sp * dphi_arc, back * cb * dbq[q])
+        dpos.append(np.stack([dx, dy], -1))
+        dphi.append(pick(np.full_like(phi_arc, da), dphi_arc, -dbq[q]))
+
+    pos2 = phi2 = None
+    if direction is not None:
+        u_a, u_D = (np.asarray(x, dtype=float) for x in direction)
+        b2, L1_2 = second_directional(sol, u_a, u_D, C, d)
+        u_a, u_D, b2, L1_2 = u_a[e], u_D[e], b2[e], L1_2[e]
+        L1_1 = dL1[0] * u_a + dL1[1] * u_D
+        b1 = dbq[0] * u_a + dbq[1] * u_D
+        ph1 = u_a + L1_1 / d
+        ph2 = L1_2 / d
+        # buckle centre: c = L1 (ca, sa) + d (sa, -ca), with a'' = 0 along a straight line
+        ccx = L1_2 * ca - 2 * L1_1 * sa * u_a - L1 * ca * u_a**2 - d * sa * u_a**2
+        ccy = L1_2 * sa + 2 * L1_1 * ca * u_a - L1 * sa * u_a**2 + d * ca * u_a**2
+        x2 = pick(
+            -s * ca * u_a**2,
+            ccx - d * cp * ph2 + d * sp * ph1**2,
+            back * (cb * b1**2 + sb * b2),
         )
-        d2 = dc + d * np.stack([-cphi, -sphi], -1) * dphi_arc[..., None]
-        # straight 3 depends on D and b
-        d3 = np.stack([dDq[q] + back * sb * dbq[q], back * cb * dbq[q]], -1)
-        dpos.append(np.where(seg1[..., None], d1, np.where(seg3[..., None], d3, d2)))
-        dphi.append(np.where(seg1, daq[q], np.where(seg3, -dbq[q], dphi_arc)))
+        y2 = pick(
+            -s * sa * u_a**2,
+            ccy - d * sp * ph2 - d * cp * ph1**2,
+            back * (-sb * b1**2 + cb * b2),
+        )
+        pos2 = np.stack([x2, y2], -1)
+        phi2 = pick(np.zeros_like(phi_arc), ph2, -b2)
 
     return FinPoints(
         s=s,
@@ -238,6 +299,8 @@ def fin_points(sol: FinSolution, s, C: float, d: float) -> FinPoints:
         dpos_dD=dpos[1],
         dphi_da=dphi[0],
         dphi_dD=dphi[1],
+        pos2=pos2,
+        phi2=phi2,
     )
 
 

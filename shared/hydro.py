@@ -44,6 +44,7 @@ class Elements:
     dpos: np.ndarray  # (..., E, 2, 3) d p / d r
     dpsi: np.ndarray  # (..., E, 3) d psi / d r
     feasible: np.ndarray  # (...) bool
+    pos2: np.ndarray | None = None  # (..., E, 2) rdot^T (d²p/dr²) rdot, if rdot was given
 
 
 def _straight(p0, p1, n):
@@ -165,11 +166,17 @@ class AmoebotModel:
             ok &= solve_fin(r[..., col], r[..., 2], self.C, self.d).feasible
         return ok
 
-    def elements(self, r, check: bool = True) -> Elements:
-        """Body-frame element poses at shapes ``r`` (..., 3) with their shape derivatives."""
+    def elements(self, r, check: bool = True, rdot=None) -> Elements:
+        """Body-frame element poses at shapes ``r`` (..., 3) with their shape derivatives.
+
+        With ``rdot`` also the second derivative of the positions along it (``pos2``), the
+        curvature part of the elements' acceleration that the regressor needs.
+        """
         r = np.asarray(r, dtype=float)
         lead = r.shape[:-1]
-        pos, psi, dpos, dpsi = [], [], [], []
+        pos, psi, dpos, dpsi, pos2 = [], [], [], [], []
+        if rdot is not None:
+            rdot = np.broadcast_to(np.asarray(rdot, dtype=float), r.shape)
         feasible = np.ones(lead, dtype=bool)
         x0, y0 = self.fin_root
         for fin in self._fins:
@@ -177,8 +184,11 @@ class AmoebotModel:
             col = 0 if left else 1
             sol = solve_fin(r[..., col], r[..., 2], self.C, self.d)
             feasible &= sol.feasible
-            pts = fin_points(sol, self._s, self.C, self.d)
+            direction = None if rdot is None else (rdot[..., col], rdot[..., 2])
+            pts = fin_points(sol, self._s, self.C, self.d, direction)
             side = 1.0 if left else -1.0
+            if rdot is not None:
+                pos2.append(np.stack([-pts.pos2[..., 0], side * pts.pos2[..., 1]], -1))
             # fin frame (u rearward, v outward) -> body frame
             pos.append(np.stack([x0 - pts.pos[..., 0], side * (y0 + pts.pos[..., 1])], -1))
             psi.append(np.pi - side * pts.phi)
@@ -198,6 +208,8 @@ class AmoebotModel:
             psi.append(np.broadcast_to(self._float_psi, (*lead, nf)))
             dpos.append(np.zeros((*lead, nf, 2, 3)))
             dpsi.append(np.zeros((*lead, nf, 3)))
+            if rdot is not None:
+                pos2.append(np.zeros((*lead, nf, 2)))
         if check and not feasible.all():
             bad = r[~feasible][0] if lead else r
             raise InfeasibleShapeError(
@@ -212,21 +224,28 @@ class AmoebotModel:
             dpos=np.concatenate(dpos, axis=-3),
             dpsi=np.concatenate(dpsi, axis=-2),
             feasible=feasible,
+            pos2=np.concatenate(pos2, axis=-2) if rdot is not None else None,
         )
 
     def jacobians(self, r, el: Elements | None = None) -> np.ndarray:
-        """Element Jacobians J_i(r), (..., E, 2, 6): (xi, rdot) -> element-frame velocity."""
+        """Element Jacobians J_i(r), (..., E, 2, 6): (xi, rdot) -> element-frame velocity.
+
+        J_i = R(-psi) [[1, 0, -p_y, dp_x/dr], [0, 1, p_x, dp_y/dr]], filled in place.
+        """
         el = el if el is not None else self.elements(r)
-        lead = el.psi.shape
-        B = np.zeros((*lead, 2, 6))
-        B[..., 0, 0] = 1.0
-        B[..., 1, 1] = 1.0
-        B[..., 0, 2] = -el.pos[..., 1]
-        B[..., 1, 2] = el.pos[..., 0]
-        B[..., :, 3:] = el.dpos
-        c, s = np.cos(el.psi)[..., None], np.sin(el.psi)[..., None]
-        B0, B1 = B[..., 0, :], B[..., 1, :]
-        return np.stack([c * B0 + s * B1, -s * B0 + c * B1], -2)
+        c, s = np.cos(el.psi), np.sin(el.psi)
+        px, py = el.pos[..., 0], el.pos[..., 1]
+        J = np.empty((*el.psi.shape, 2, 6))
+        J[..., 0, 0] = c
+        J[..., 0, 1] = s
+        J[..., 0, 2] = s * px - c * py
+        J[..., 1, 0] = -s
+        J[..., 1, 1] = c
+        J[..., 1, 2] = c * px + s * py
+        dx, dy = el.dpos[..., 0, :], el.dpos[..., 1, :]
+        J[..., 0, 3:] = c[..., None] * dx + s[..., None] * dy
+        J[..., 1, 3:] = c[..., None] * dy - s[..., None] * dx
+        return J
 
     # -- pullbacks --------------------------------------------------------------------
 

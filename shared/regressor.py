@@ -12,8 +12,8 @@ term is linear in one coefficient, so the columns below are the thesis' "trendli
 own mass is not a coefficient and comes back as an offset.
 
 Element acceleration needs the second shape derivative of element positions along the
-motion, ``kappa = (d/dt ∂p/∂r) rdot``; it is taken by a central difference of the analytic
-first derivatives along ``rdot`` (step 1e-6 in normalised shape, error ~1e-10 relative).
+motion, ``kappa = (d/dt ∂p/∂r) rdot``, which the geometry provides
+(:func:`amoebot.shared.geometry.second_directional`).
 """
 
 from __future__ import annotations
@@ -21,9 +21,6 @@ from __future__ import annotations
 import numpy as np
 
 from amoebot.shared.hydro import AmoebotModel
-
-_SHAPE_SCALE = np.array([1.0, 1.0, 0.1])  # rad, rad, m: sizes of a "unit" shape step
-_FD_STEP = 1e-6
 
 
 def _ad_star(xi: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -46,6 +43,9 @@ def _prep(r, rdot, rddot, xi, xidot):
     return np.broadcast_arrays(r, rdot, rddot, xi, xidot)
 
 
+_CHUNK = 1024  # samples per pass: keeps the (samples x elements) temporaries in cache
+
+
 def regressor(
     model: AmoebotModel,
     r,
@@ -64,17 +64,24 @@ def regressor(
     contribution (..., 3), which does not depend on the coefficients.
     """
     r, rdot, rddot, xi, xidot = _prep(r, rdot, rddot, xi, xidot)
-    el = model.elements(r)
+    lead = r.shape[:-1]
+    flat = [x.reshape(-1, 3) for x in (r, rdot, rddot, xi, xidot)]
+    n = flat[0].shape[0]
+    R = np.empty((n, 3, 6))
+    off = np.empty((n, 3))
+    for i in range(0, n, _CHUNK):
+        part = slice(i, i + _CHUNK)
+        R[part], off[part] = _regressor(model, *(x[part] for x in flat))
+    R, off = R.reshape(*lead, 3, 6), off.reshape(*lead, 3)
+    return (R, off) if return_offset else R
+
+
+def _regressor(model, r, rdot, rddot, xi, xidot):
+    el = model.elements(r, rdot=rdot)
     P = el.dpos
     pdot = np.einsum("...eij,...j->...ei", P, rdot)
     psidot = np.einsum("...ej,...j->...e", el.dpsi, rdot)
-
-    # kappa = (d/dt dp/dr) rdot by a central difference along the motion
-    speed = np.max(np.abs(rdot / _SHAPE_SCALE), axis=-1)
-    eps = (_FD_STEP / np.where(speed > 0, speed, 1.0))[..., None]
-    Pp = model.elements(r + eps * rdot, check=False).dpos
-    Pm = model.elements(r - eps * rdot, check=False).dpos
-    kappa = np.einsum("...eij,...j->...ei", (Pp - Pm) / (2 * eps[..., None, None]), rdot)
+    kappa = el.pos2  # (d/dt dp/dr) rdot: the curvature part of the element acceleration
 
     vx, vy, om = (xi[..., k, None] for k in range(3))
     ax, ay, al = (xidot[..., k, None] for k in range(3))
@@ -117,8 +124,6 @@ def regressor(
         [cols[0], cols[1], drag_cols[0][0], drag_cols[1][0], drag_cols[0][1], drag_cols[1][1]],
         -1,
     )
-    if not return_offset:
-        return R
     m, inertia = model.body_mass, model.body_inertia
     p_b = np.stack([m * xi[..., 0], m * xi[..., 1], inertia * xi[..., 2]], -1)
     pd_b = np.stack([m * xidot[..., 0], m * xidot[..., 1], inertia * xidot[..., 2]], -1)

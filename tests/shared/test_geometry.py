@@ -91,3 +91,20 @@ def test_vectorised_shape_is_preserved(rng):
     a = rng.uniform(0.5, 2.0, (4, 5))
     s = solve_fin(a, 0.2, C, d)
     assert s.L1.shape == (4, 5) and s.feasible.shape == (4, 5)
+
+
+def test_second_directional_derivatives_match_finite_differences(rng):
+    n = 200
+    a, D = _sample(rng, n)
+    ua, uD = rng.normal(size=n), rng.normal(size=n) * 0.05
+    s_arc = (np.arange(40) + 0.5) * C / 40
+    pts = fin_points(solve_fin(a, D, C, d), s_arc, C, d, (ua, uD))
+    h = 1e-4
+    up = fin_points(solve_fin(a + h * ua, D + h * uD, C, d), s_arc, C, d)
+    dn = fin_points(solve_fin(a - h * ua, D - h * uD, C, d), s_arc, C, d)
+    fd_pos = (up.pos - 2 * pts.pos + dn.pos) / h**2
+    fd_phi = (up.phi - 2 * pts.phi + dn.phi) / h**2
+    ok = np.abs(fd_phi - pts.phi2) < 1e-2  # not straddling a straight/arc joint
+    assert ok.mean() > 0.97
+    scale = np.abs(pts.pos2).max()
+    np.testing.assert_allclose(pts.pos2[ok], fd_pos[ok], atol=1e-5 * scale)

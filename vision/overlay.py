@@ -110,11 +110,14 @@ def write_overlay(video: str, track: Any, log: Any, cal: Any, sync: Any, out: st
                     _legend(frame, colours, legend_names, scale)
                     txt = (f"t = {t:7.2f} s   log {t_log[i]:7.2f} s   gait: "
                            f"{gaits[i] or '-'}")
-                    y = vr.size[1] - int(14 * scale)
-                    cv2.putText(frame, txt, (int(10 * scale), y), cv2.FONT_HERSHEY_SIMPLEX,
-                                0.6 * scale, (0, 0, 0), max(int(4 * scale), 3), cv2.LINE_AA)
-                    cv2.putText(frame, txt, (int(10 * scale), y), cv2.FONT_HERSHEY_SIMPLEX,
-                                0.6 * scale, (255, 255, 255), max(int(scale), 1), cv2.LINE_AA)
+                    fs = 0.55 * scale
+                    (tw, th), _ = cv2.getTextSize(txt, cv2.FONT_HERSHEY_SIMPLEX, fs, 1)
+                    y = vr.size[1] - int(10 * scale)
+                    x0 = int(10 * scale)
+                    band = frame[y - th - 6:y + 6, x0 - 4:x0 + tw + 4]
+                    band[:] = (band * 0.35).astype(np.uint8)
+                    cv2.putText(frame, txt, (x0, y), cv2.FONT_HERSHEY_SIMPLEX, fs,
+                                (255, 255, 255), 1, cv2.LINE_AA)
                     writer.write(frame)
                     n += 1
                     advance()

@@ -8,8 +8,8 @@ deck plate with the ArUco marker at its height above the water, LED), then degra
 way a real camera degrades it: motion blur (sub-frame averaging over the exposure),
 a lighting gradient, lens distortion (cv2.remap), sensor noise, occasional glare that
 washes the deck marker out (a dropped detection) and occlusions (a hand over the robot).
-The default codec is HuffYUV (HFYU, lossless, fast to decode) so ground-truth tests measure the tracker, not the
-codec. Frame k is the exposure centred on t0 + k / fps.
+The default codec is HuffYUV (HFYU: lossless and fast to decode) so that ground-truth
+tests measure the tracker, not the codec. Frame k is the exposure centred on t0 + k / fps.
 """
 
 from __future__ import annotations

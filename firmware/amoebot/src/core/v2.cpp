@@ -95,7 +95,9 @@ uint8_t parse_ping(const Header& h, uint64_t* host_time_us) {
   return kOk;
 }
 
-uint8_t parse_release(const Header& h) { return h.length == kSizeRelease ? kOk : kReasonBadLength; }
+uint8_t parse_release(const Header& h) {
+  return h.length == kSizeRelease ? kOk : uint8_t(kReasonBadLength);
+}
 
 size_t encode_frame(uint8_t type, uint32_t session, uint32_t seq, const uint8_t* payload,
                     uint16_t length, uint8_t* out, size_t cap) {

@@ -1,0 +1,17 @@
+// STAND-IN for type checking only (see README.md).
+#pragma once
+#include <Arduino.h>
+#include <stdint.h>
+
+class WiFiUDP {
+ public:
+  WiFiUDP();
+  uint8_t begin(uint16_t port);
+  int parsePacket();
+  int read(unsigned char* buffer, size_t len);
+  IPAddress remoteIP();
+  uint16_t remotePort();
+  int beginPacket(IPAddress ip, uint16_t port);
+  size_t write(const uint8_t* buffer, size_t size);
+  int endPacket();
+};

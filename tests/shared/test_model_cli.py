@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from amoebot.cli import cli
 from amoebot.shared.csvio import read_table
 from amoebot.shared.geometry import solve_fin
+from amoebot.shared.model_cli import example_shapes_path
 
 
 def run(*args, ok=True):
@@ -70,9 +71,13 @@ def test_simulate_example_and_modes(tmp_path):
     cols, _ = read_table(out, ["t", "x", "y", "theta"])
     assert cols["x"][-1] > 0.05  # the example gait swims forward
     assert np.abs(cols["y"]).max() < 1e-9
+    short = tmp_path / "short.csv"
+    lines = open(example_shapes_path()).read().splitlines()
+    short.write_text("\n".join(lines[:154]) + "\n")  # the first 3 s
     for mode in ("fixed", "flow", "rail"):
         o = tmp_path / f"{mode}.csv"
-        assert "peak constraint force" in run("model", "simulate", "--mode", mode, "--out", str(o)).output
+        out_text = run("model", "simulate", "--shapes", str(short), "--mode", mode, "--out", str(o)).output
+        assert "peak constraint force" in out_text
         assert "F_x" in read_table(o, ["F_x", "F_y", "tau_z"])[0]
 
 

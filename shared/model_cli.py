@@ -149,7 +149,9 @@ def _parse_shape(text: str) -> np.ndarray:
 @click.option(
     "--k", "k_spring", type=float, default=5.0, show_default=True, help="Rail spring (N/m)."
 )
-@click.option("--dt", type=float, default=0.01, show_default=True, help="Integration and output step (s).")
+@click.option(
+    "--dt", type=float, default=0.01, show_default=True, help="Integration and output step (s)."
+)
 @click.option(
     "--coeffs-set",
     type=click.Choice(["mass_quadratic", "linear"]),

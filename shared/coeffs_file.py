@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS, Coefficients
@@ -114,6 +115,7 @@ def write_coefficients(
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; data files are for sharing
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -1,0 +1,413 @@
+"""Fit the tape coefficients to a rig session (thesis §4.2.2, §4.3.2; PHYSICS.md §5).
+
+Pipeline, per trial: sort by the sensor's sequence, put forces on the sensor clock
+(mapped to the host clock by the earliest arrival), resample forces and measured shape on
+one uniform grid, subtract the recorded tare, map sensor axes to (thrust, lateral, torque)
+with the session's rig geometry, zero-phase Butterworth low-pass of forces and shape, shape
+derivatives by central differences of the filtered shape, low-passed again (as the thesis
+did), window, decimate to a rate a few times the cut-off. Then: regressor rows of the kept
+channels (4.41), stacked over time and trials (4.42–4.43), clock alignment by the lag that
+minimises the residual, bounded least squares with rho >= 0 and optional linear
+constraints, bootstrap over trials, leave-trials-out validation (NRMSE, R^2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from amoebot.shared.errors import FileFormatError
+from amoebot.shared.hydro import AmoebotModel
+from amoebot.shared.regressor import regressor
+from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
+from amoebot.sysid_rig.geometry import BODY_ROWS, CHANNELS, RigGeometry
+from amoebot.sysid_rig.session import Session, Trial
+from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, gram_blocks, parse_constraint
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    model: str = "mass_quadratic"  # mass_quadratic | linear | all
+    free: tuple[str, ...] | None = None  # overrides the model's free set
+    fixed: dict[str, float] = field(default_factory=dict)  # values of non-free coefficients
+    constraints: tuple[str, ...] = ()
+    rows: tuple[str, ...] = ("thrust", "lateral")
+    cutoff_hz: float | None = None  # None: min(20 Hz, 0.2 fs), lowered below a resonance
+    shape_cutoff_hz: float | None = None  # None: = cutoff
+    order: int = 4
+    window_s: tuple[float, float] | None = None  # trial-local window kept for the fit
+    lag_s: float | None = None  # None: search; else force time = shape time + lag
+    max_lag_s: float = 0.1
+    fit_rate_hz: float | None = None  # None: min(fs, 10 x cutoff)
+    use_commanded: bool = False
+    direction: str | None = None  # only trials of this direction
+    bootstrap: int = 200
+    folds: int = 5
+    seed: int = 0
+
+
+@dataclass
+class Prepared:
+    """One trial on the common grid: trial-local time, shape & derivatives, forces."""
+
+    trial: Trial
+    t: np.ndarray  # (n,) s, full-rate grid
+    fs: float
+    r: np.ndarray  # (n, 3) a, a, D  (low-passed at the shape cut-off)
+    rd: np.ndarray
+    rdd: np.ndarray
+    obs_raw: np.ndarray  # (n, 3) thrust, lateral, torque (N, N, N*m), tared, unfiltered
+
+
+def rig_model(robot: Robot, geometry: RigGeometry, coeffs: Coefficients | None = None):
+    return AmoebotModel(robot, coeffs, parts=("left_fin",), fin_root=geometry.fin_root_m)
+
+
+def regressor_chunked(model, r, rd, rdd, chunk: int = 4000) -> np.ndarray:
+    """(n, 3, 6) regressor in chunks (the element arrays are memory-bound beyond a few k)."""
+    out = [regressor(model, r[i : i + chunk], rd[i : i + chunk], rdd[i : i + chunk])
+           for i in range(0, len(r), chunk)]
+    return np.concatenate(out) if out else np.zeros((0, 3, 6))
+
+
+def _check_finite(trial: Trial, cols: list[str]) -> None:
+    for c in cols:
+        bad = ~np.isfinite(trial.data[c])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FileFormatError(
+                f"{trial.file}: trial {trial.index}: column {c} has {int(bad.sum())} NaN/inf "
+                f"sample(s), first at row {i} (t = {trial.data['t'][i]:.4f} s)"
+            )
+
+
+def default_cutoff(fs: float) -> float:
+    return float(min(20.0, 0.2 * fs))
+
+
+def lowpass(x: np.ndarray, cutoff: float, fs: float, order: int) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along axis 0 (forward-backward: no delay)."""
+    if not 0 < cutoff < 0.5 * fs:
+        raise FitError(f"cut-off {cutoff:g} Hz must lie in (0, {0.5 * fs:g}) Hz (Nyquist)")
+    sos = signal.butter(order, cutoff, fs=fs, output="sos")
+    return signal.sosfiltfilt(sos, x, axis=0)
+
+
+def sensor_grid(trial: Trial) -> tuple[np.ndarray, np.ndarray, float]:
+    """(order of unique samples by sensor sequence, force times on the host clock, rate)."""
+    d = trial.data
+    order = np.argsort(d["ft_seq"], kind="stable")
+    keep = np.ones(len(order), bool)
+    keep[1:] = np.diff(d["ft_seq"][order]) != 0  # a duplicated record counts once
+    o = order[keep]
+    ts = d["t_sensor"][o]
+    if np.all(np.isfinite(ts)):
+        # the sensor's clock, placed on the host clock by the earliest (least delayed) arrival
+        t_force = ts + np.min(d["t"][o] - ts)
+    else:
+        t_force = d["t"][o]
+    dt = np.median(np.diff(t_force)) if len(t_force) > 1 else 0.0
+    if not dt > 0:
+        raise FileFormatError(f"{trial.file}: trial {trial.index}: column t does not increase")
+    return o, t_force, 1.0 / dt
+
+
+def prepare_trial(trial: Trial, geometry: RigGeometry, opts: FitOptions, grid: np.ndarray,
+                  fs: float, shape_cutoff: float, lag_s: float = 0.0) -> Prepared:
+    """Forces at the grid instants; the shape at the same instants minus ``lag_s``.
+
+    The shape (smooth) is what gets interpolated in time, never the force (whose model
+    has broadband content), so O_i = R(shape(t_i - lag)) rho stays exact.
+    """
+    d = trial.data
+    if len(trial) < 20:
+        raise FileFormatError(f"{trial.file}: trial {trial.index} has only {len(trial)} samples")
+    used = [CHANNELS[k] for k, row in zip(geometry.axes(), BODY_ROWS, strict=True)
+            if row in opts.rows]
+    shape_cols = ["a_cmd", "D_cmd"] if opts.use_commanded else ["a_meas", "D_meas"]
+    _check_finite(trial, ["t", "t_sensor", *used, *shape_cols] if np.isfinite(
+        d["t_sensor"]).any() else ["t", *used, *shape_cols])
+    o, t_force, _ = sensor_grid(trial)
+    raw = np.column_stack([d[c] for c in CHANNELS])[o] - trial.tare
+    raw = np.nan_to_num(raw)  # channels the sensor lacks (serial cells) are not used
+    body = geometry.sensor_to_body(raw)
+    body = np.column_stack([np.interp(grid, t_force, body[:, k]) for k in range(3)])
+    oh = np.argsort(d["t"], kind="stable")
+    q = np.column_stack([np.interp(grid - lag_s, d["t"][oh], d[c][oh]) for c in shape_cols])
+    qf = lowpass(q, shape_cutoff, fs, opts.order)
+    dt = 1.0 / fs
+    # derivatives of the filtered shape = filtered derivatives (linear filters commute)
+    qd = np.gradient(qf, dt, axis=0)
+    qdd = np.gradient(qd, dt, axis=0)
+    r = np.column_stack([qf[:, 0], qf[:, 0], qf[:, 1]])
+    rd = np.column_stack([qd[:, 0], qd[:, 0], qd[:, 1]])
+    rdd = np.column_stack([qdd[:, 0], qdd[:, 0], qdd[:, 1]])
+    return Prepared(trial, grid, fs, r, rd, rdd, body)
+
+
+@dataclass
+class FitResult:
+    coeffs: Coefficients
+    free: tuple[str, ...]
+    std: np.ndarray  # (6,) bootstrap std (NaN for fixed)
+    ci95: np.ndarray  # (6, 2)
+    boot: np.ndarray  # (B, 6)
+    quality: dict[str, Any]
+    prepared: list[Prepared]
+    R: list[np.ndarray]  # per trial (m, len(rows), 6) filtered regressor at the fit rows
+    O: list[np.ndarray]  # per trial (m, len(rows)) filtered observations (lag applied)
+    t_fit: np.ndarray  # (m,) trial-local times of the fit rows
+    options: FitOptions
+
+
+def _problem(opts: FitOptions) -> Problem:
+    if opts.model not in MODEL_FREE:
+        raise FitError(f"model must be one of {sorted(MODEL_FREE)}, got {opts.model!r}")
+    free = tuple(opts.free) if opts.free else MODEL_FREE[opts.model]
+    fixed = np.zeros(6)
+    for name, v in opts.fixed.items():
+        fixed[COEFF_NAMES.index(name)] = float(v)
+    cons = tuple(parse_constraint(c) for c in opts.constraints)
+    return Problem(tuple(n for n in COEFF_NAMES if n in free), fixed, cons)
+
+
+def _nrmse_r2(y: np.ndarray, yhat: np.ndarray) -> tuple[float, float]:
+    err = y - yhat
+    rng = np.ptp(y)
+    sst = np.sum((y - y.mean()) ** 2)
+    nrmse = float(np.sqrt(np.mean(err**2)) / rng) if rng > 0 else float("nan")
+    r2 = float(1 - np.sum(err**2) / sst) if sst > 0 else float("nan")
+    return nrmse, r2
+
+
+def _resonance(resid: list[np.ndarray], f_fit: float) -> tuple[float | None, float]:
+    """Frequency (Hz) of a narrow peak in the fit residual's spectrum, and its prominence."""
+    nper = min(int(2 * f_fit), min(len(x) for x in resid))  # 0.5 Hz resolution
+    if nper < 32:
+        return None, 0.0
+    psd = None
+    for x in resid:
+        f, p = signal.welch(x, fs=f_fit, nperseg=nper, axis=0)
+        p = p.sum(axis=1)
+        psd = p if psd is None else psd + p
+    band = (f >= 2.0) & (f <= 0.45 * f_fit)
+    if band.sum() < 5:
+        return None, 0.0
+    fb, pb = f[band], psd[band]
+    k = int(np.argmax(pb))
+    prominence = float(pb[k] / np.median(pb))
+    return (float(fb[k]) if prominence > 20.0 and 0 < k < len(pb) - 1 else None), prominence
+
+
+def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
+                progress: Any = None, timings: dict[str, float] | None = None) -> FitResult:
+    """Fit ``session``'s complete trials; see the module docstring for the pipeline."""
+    import time
+
+    clock = time.perf_counter
+    tm = timings if timings is not None else {}
+    t_stage = clock()
+
+    def lap(name: str) -> None:
+        nonlocal t_stage
+        now = clock()
+        tm[name] = tm.get(name, 0.0) + now - t_stage
+        t_stage = now
+
+    opts = opts or FitOptions()
+    prob = _problem(opts)
+    trials = [t for t in session.trials if opts.direction in (None, t.direction)]
+    if not trials:
+        raise FitError(f"{session.path}: no complete trial to fit"
+                       + (f" in direction {opts.direction!r}" if opts.direction else ""))
+    rows = [BODY_ROWS.index(r) for r in opts.rows]
+    nr = len(rows)
+    geom = session.geometry
+    _, _, fs = sensor_grid(trials[0])
+    t_end = min(float(np.max(t.data["t"])) for t in trials)
+    grid = np.arange(0.0, t_end, 1.0 / fs)
+    f_c0 = opts.cutoff_hz or default_cutoff(fs)
+    f_sh = opts.shape_cutoff_hz or default_cutoff(fs)
+    prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh) for t in trials]
+    lap("preprocess")
+
+    f_fit = opts.fit_rate_hz or min(fs, 10.0 * f_c0)
+    step = max(1, int(round(fs / f_fit)))
+    f_fit = fs / step
+    max_lag = int(round(max(opts.max_lag_s, abs(opts.lag_s or 0.0)) * fs)) + 1
+    idx = np.arange(max_lag, len(grid) - max_lag, step)
+    lo_t, hi_t = opts.window_s or (grid[0], grid[-1])
+    win = (grid[idx] >= lo_t) & (grid[idx] <= hi_t)
+    if win.sum() < 10:
+        raise FitError(f"the window {opts.window_s} s leaves {int(win.sum())} samples to fit")
+    model = rig_model(robot, geom)
+
+    def regress(preps: list[Prepared]) -> list[np.ndarray]:
+        """Full-rate regressor rows; zero (exactly) where the fin does not move."""
+        out = []
+        for p in preps:
+            R = np.zeros((len(grid), nr, 6))
+            act = np.abs(p.rd).max(1) + np.abs(p.rdd).max(1) * 1e-2
+            live = np.flatnonzero(act > 1e-9 * max(act.max(), 1e-300))
+            if len(live):
+                R[live] = regressor_chunked(model, p.r[live], p.rd[live], p.rdd[live])[:, rows]
+            out.append(R)
+            if progress is not None:
+                progress()
+        return out
+
+    R_raw = regress(prepared)
+    lap("regressor")
+    obs = [p.obs_raw[:, rows] for p in prepared]
+
+    def build(f_c: float, Rs: list[np.ndarray]):
+        # The SAME zero-phase filter on both sides of O = R rho, at the sensor's rate, then
+        # every step-th row: unbiased however low the cut-off, although the model is
+        # nonlinear in the shape (and its regressor has broadband content where tape
+        # elements pass from straight to arc, which a filter on the forces alone would alias
+        # into the fit).
+        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in Rs]
+        Of = [lowpass(o, f_c, fs, opts.order)[idx][win] for o in obs]
+        return Rf, [(R.reshape(-1, 6), O.reshape(-1)) for R, O in zip(Rf, Of, strict=True)]
+
+    def solve(blocks):
+        H, g, c, scale = gram_blocks(blocks, prob)
+        rho = prob.solve_gram(H.sum(0), g.sum(0), scale)
+        x = rho[prob.idx]
+        return rho, float(c.sum() - 2 * g.sum(0) @ x + x @ H.sum(0) @ x), (H, g, c, scale)
+
+    def search_lag(f_c: float) -> float:
+        """Force-vs-shape clock offset (s) minimising the residual (cheap approximation:
+        the low-passed force is shifted, which is smooth enough to interpolate)."""
+        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in R_raw]
+        Ofull = [lowpass(o, f_c, fs, opts.order) for o in obs]
+        pos = idx[win].astype(float)
+        n = len(grid)
+
+        def cost(shift: float) -> float:
+            blocks = []
+            for R, o in zip(Rf, Ofull, strict=True):
+                x = pos + shift
+                O = np.column_stack([np.interp(x, np.arange(n), o[:, j]) for j in range(nr)])
+                blocks.append((R.reshape(-1, 6), O.reshape(-1)))
+            return solve(blocks)[1]
+
+        q = max(1, int(round(0.005 * fs)))
+        lim = max_lag - 1
+        coarse = np.unique(np.r_[np.arange(-lim, lim + 1, q), 0])
+        best = int(coarse[np.argmin([cost(s) for s in coarse])])
+        fine = np.arange(max(-lim, best - q), min(lim, best + q) + 1)
+        cf = [cost(s) for s in fine]
+        k = int(np.argmin(cf))
+        shift = float(fine[k])
+        if 0 < k < len(fine) - 1:  # parabola through the three best: sub-sample lag
+            c0, c1, c2 = cf[k - 1], cf[k], cf[k + 1]
+            den = c0 - 2 * c1 + c2
+            if den > 0:
+                shift += float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
+        return shift / fs
+
+    f_c = f_c0
+    lag = opts.lag_s if opts.lag_s is not None else search_lag(f_c)
+    if lag != 0.0:
+        prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh, lag) for t in trials]
+        R_raw = regress(prepared)
+    lap("align")
+    rho, _, _ = solve(build(f_c, R_raw)[1])
+    f_res, prom = None, 0.0
+    if opts.cutoff_hz is None:
+        # A lightly damped mount rings in the residual: cut below it. The thesis (§4.3.2)
+        # kept the ring in the signal; filtering both sides alike removes it without bias.
+        sel = np.flatnonzero((grid >= lo_t) & (grid <= hi_t))
+        resid = [o[sel] - (R[sel] @ rho) for o, R in zip(obs, R_raw, strict=True)]
+        rel = np.sqrt(sum(np.sum(x**2) for x in resid) / max(
+            sum(np.sum(o[sel] ** 2) for o in obs), 1e-300))
+        # only a residual worth a percent of the signal can hide a mount resonance
+        if rel > 0.01:
+            f_res, prom = _resonance(resid, fs)
+        if f_res is not None and 0.5 * f_res < f_c:
+            f_c = 0.5 * f_res
+    Rf, blocks = build(f_c, R_raw)
+    rho, _, (H, g, c, scale) = solve(blocks)
+    shift = lag * fs
+    lap("solve")
+
+    # bootstrap over trials (resample whole trials: their noise and ringing are correlated)
+    rng = np.random.default_rng(opts.seed)
+    K = len(blocks)
+    boot = np.empty((opts.bootstrap, 6))
+    for b in range(opts.bootstrap):
+        w = np.bincount(rng.integers(0, K, K), minlength=K).astype(float)
+        boot[b] = prob.solve_gram(np.tensordot(w, H, 1), w @ g, scale)
+    std = np.full(6, np.nan)
+    ci = np.full((6, 2), np.nan)
+    if opts.bootstrap > 1:
+        std[prob.idx] = boot[:, prob.idx].std(axis=0, ddof=1)
+        ci[prob.idx] = np.percentile(boot[:, prob.idx], [2.5, 97.5], axis=0).T
+    ci[prob.fixed_idx] = prob.fixed[prob.fixed_idx, None]
+    lap("bootstrap")
+
+    # leave-trials-out validation: every trial predicted by a fit that never saw it
+    folds = max(2, min(opts.folds, K)) if K > 1 else 1
+    fold_of = np.arange(K) % folds
+    pred: list[np.ndarray | None] = [None] * K
+    for f in range(folds):
+        train = fold_of != f
+        if not train.any() or train.all():
+            continue
+        rho_f = prob.solve_gram(H[train].sum(0), g[train].sum(0), scale)
+        for k in np.flatnonzero(~train):
+            pred[k] = (blocks[k][0] @ rho_f).reshape(-1, nr)
+    quality: dict[str, Any] = {
+        "trials": K,
+        "samples_per_trial": int(win.sum()),
+        "sample_rate_hz": fs,
+        "fit_rate_hz": f_fit,
+        "filter": {
+            "type": "butterworth low-pass, zero phase (sosfiltfilt), applied alike to the "
+                    "forces and to the regressor columns",
+            "order": opts.order,
+            "cutoff_hz": f_c,
+            "shape_cutoff_hz": f_sh,
+            "chosen": ("user" if opts.cutoff_hz else
+                       f"default min(20 Hz, 0.2 fs) = {f_c0:g} Hz"
+                       + (f", lowered to half the {f_res:.2f} Hz resonance found in the "
+                          f"residual (peak/median {prom:.0f})" if f_c != f_c0 else "")),
+            "resonance_hz": f_res,
+        },
+        "lag_s": shift / fs,
+        "lag": "searched (force clock relative to shape clock)" if opts.lag_s is None
+               else "given",
+        "window_s": [float(grid[idx][win][0]), float(grid[idx][win][-1])],
+        "rows": list(opts.rows),
+        "free": list(prob.free),
+        "constraints": list(opts.constraints),
+        "shape_source": "commanded" if opts.use_commanded else "measured",
+        "bootstrap": opts.bootstrap,
+        "validation": {"method": f"leave-trials-out, {folds} folds", "nrmse": {}, "r2": {}},
+        "in_sample": {"nrmse": {}, "r2": {}},
+        "nrmse_definition": "RMS error / range of the measured channel",
+    }
+    obs = np.concatenate([b[1].reshape(-1, nr) for b in blocks])
+    fit_in = np.concatenate([(b[0] @ rho).reshape(-1, nr) for b in blocks])
+    have = [k for k in range(K) if pred[k] is not None]
+    for j, name in enumerate(opts.rows):
+        n_, r_ = _nrmse_r2(obs[:, j], fit_in[:, j])
+        quality["in_sample"]["nrmse"][name], quality["in_sample"]["r2"][name] = n_, r_
+        if have:
+            yv = np.concatenate([blocks[k][1].reshape(-1, nr)[:, j] for k in have])
+            pv = np.concatenate([pred[k][:, j] for k in have])
+            n_, r_ = _nrmse_r2(yv, pv)
+            quality["validation"]["nrmse"][name], quality["validation"]["r2"][name] = n_, r_
+    A = np.concatenate([b[0] for b in blocks])[:, prob.idx]
+    sv = np.linalg.svd(A / np.linalg.norm(A, axis=0).clip(1e-300), compute_uv=False)
+    quality["condition_number"] = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    lap("validate")
+    return FitResult(
+        coeffs=Coefficients.from_array(rho), free=prob.free, std=std, ci95=ci, boot=boot,
+        quality=quality, prepared=prepared, R=Rf,
+        O=[b[1].reshape(-1, nr) for b in blocks], t_fit=grid[idx][win], options=opts,
+    )

@@ -9,10 +9,21 @@ build dependency beyond setuptools and a C++17 compiler; ``pip install .`` build
 from glob import glob
 
 from setuptools import Extension, setup
+from setuptools.command.build_py import build_py
+
+
+class BuildPy(build_py):
+    """The repository root is the package `amoebot`: keep this build script out of it."""
+
+    def find_package_modules(self, package, package_dir):
+        modules = super().find_package_modules(package, package_dir)
+        return [m for m in modules if not (package == "amoebot" and m[1] == "setup")]
+
 
 CORE_SOURCES = [*sorted(glob("firmware/amoebot/src/core/*.cpp")), "firmware/host/c_api.cpp"]
 
 setup(
+    cmdclass={"build_py": BuildPy},
     ext_modules=[
         Extension(
             "amoebot.firmware._core",

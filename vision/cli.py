@@ -340,11 +340,15 @@ def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | N
 
         res = sync_xcorr(tr, sim.t, np.hypot(sim.xi[:, 0], sim.xi[:, 1]), sim.xi[:, 2])
     click.echo(res.summary())
-    cyc = cycles(log, lib, res.to_log(tr["t"]), tr.pose, sim.t, sim.g)
+    cyc = cycles(log, lib, res.to_log(tr["t"]), tr.pose, sim.t, sim.g,
+                 detected=np.isfinite(tr["det_x"]))
     if not cyc:
         raise ValidationError(f"{log_path}: no complete gait cycle inside the tracked "
                               "period (check the sync and that non-zero gaits were run)")
     rows = summarise(cyc)
+    if not rows:
+        raise ValidationError(f"{track_path}: every gait cycle falls in an occlusion (no "
+                              "detection near its start or end)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_cycles_csv(cyc, str(out / "validation.csv"))

@@ -147,7 +147,17 @@ def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, in
             advance()
     V = np.array(vals)
     if region is None and rm.led is None:
-        j = int(np.argmax(V.std(axis=0)))
+        # Fins sweeping across the deck also vary a lot: among the most varying pixels,
+        # take the one whose on/off sequence best matches the sync pattern.
+        bits, period = led_pattern()
+        tt = np.array(ts)
+        best, j = -2.0, int(np.argmax(V.std(axis=0)))
+        first = tt <= tt[0] + 120.0          # the first flash is at the start of a run
+        for cand in np.flatnonzero(V.std(axis=0) > 5.0):
+            ev = find_pattern(tt[first], _binarise(V[first, cand])[0], bits, period,
+                              step=0.01, min_score=-1.0, max_events=1)
+            if ev and ev[0][1] > best:
+                best, j = ev[0][1], int(cand)
         sig = V[:, j]
         how += f" (body {body[j][0]:.3f}, {body[j][1]:.3f} m)"
     else:
@@ -156,8 +166,20 @@ def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, in
 
 
 def _binarise(sig: np.ndarray) -> tuple[np.ndarray, float]:
-    lo, hi = np.percentile(sig, [5, 95])
-    return (sig > (lo + hi) / 2).astype(float), float(hi - lo)
+    """Otsu's threshold (the LED may be on in only a few % of the frames); returns the
+    binary signal and the contrast between the two classes' means (grey levels)."""
+    x = np.sort(np.asarray(sig, dtype=float))
+    n = len(x)
+    if n < 4 or x[-1] - x[0] < 1e-9:
+        return np.zeros(len(sig)), 0.0
+    c = np.cumsum(x)
+    k = np.arange(1, n)
+    m0 = c[:-1] / k
+    m1 = (c[-1] - c[:-1]) / (n - k)
+    between = k * (n - k) * (m1 - m0) ** 2
+    j = int(np.argmax(between))
+    thr = 0.5 * (x[j] + x[j + 1])
+    return (np.asarray(sig) > thr).astype(float), float(m1[j] - m0[j])
 
 
 def find_pattern(t: np.ndarray, on: np.ndarray, bits: np.ndarray, period: float,

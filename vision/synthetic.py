@@ -17,8 +17,10 @@ import numpy as np
 from amoebot.shared.robot import Robot
 
 # (gait name, a_L amplitude rad, a_R amplitude rad, D amplitude m)
-DEFAULT_SCRIPT = (("forward", 0.45, 0.45, 0.035), ("turn_ccw", 0.15, 0.5, 0.035),
-                  ("forward", 0.45, 0.45, 0.035), ("steer_forward_right", 0.5, 0.25, 0.035))
+# Within the description's speed limits at the default 2 s period (servo 2.5 rad/s,
+# actuator 24 mm/s: D amplitude 7 mm).
+DEFAULT_SCRIPT = (("forward", 0.45, 0.45, 0.007), ("turn_ccw", 0.1, 0.55, 0.007),
+                  ("forward", 0.45, 0.45, 0.007), ("steer_forward_right", 0.55, 0.25, 0.007))
 
 
 @dataclass
@@ -32,7 +34,7 @@ class SyntheticRun:
 
 
 def make_run(out_dir: str | Path, robot: Robot, cycles_per_gait: int = 3,
-             period_s: float = 1.0, script=DEFAULT_SCRIPT, tank_m=(1.2, 0.9),
+             period_s: float = 2.0, script=DEFAULT_SCRIPT, tank_m=(1.2, 0.9),
              start=(0.35, 0.4, 0.3), log_lead_s: float = 1.3, robot_clock_s: float = 5.0,
              latency_s: float = 0.0, sync_at: tuple[float, ...] = (0.4,),
              sync_at_end: bool = True, dt_truth: float = 0.01) -> SyntheticRun:
@@ -53,16 +55,17 @@ def make_run(out_dir: str | Path, robot: Robot, cycles_per_gait: int = 3,
     mean = np.array([1.2, 1.2, 0.2])
     amp = np.zeros((len(t), 3))
     segs = []
+    ramp = min(0.5, period_s / 3)
     for k, (_name, aL, aR, aD) in enumerate(script):
         t0 = lead_in + k * seg_T
-        on = (t >= t0) & (t < t0 + seg_T)
-        amp[on] = [aL, aR, aD]
+        # Amplitudes blend over `ramp` s (raised cosine) so the shape stays smooth.
+        wgt = np.clip(np.minimum(t - t0 + ramp / 2, t0 + seg_T + ramp / 2 - t) / ramp, 0, 1)
+        wgt = 0.5 - 0.5 * np.cos(np.pi * wgt)
+        amp += wgt[:, None] * np.array([aL, aR, aD])
         segs.append((_name, t0, t0 + seg_T))
     # D leads the fin angles by a quarter cycle: the stroke is done long, the return short.
     w = 2 * np.pi / period_s
     phase = np.array([0.0, 0.0, np.pi / 2])
-    # Amplitudes change only at cycle boundaries where sin(w t) = 0 for the angles; the
-    # spline below smooths D's step.
     r = mean + amp * np.sin(w * (t[:, None] - lead_in) + phase)
     r = np.clip(r, robot.r_min + 1e-3, robot.r_max - 1e-3)
     traj = ShapeTrajectory.from_samples(t, r)

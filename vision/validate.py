@@ -40,6 +40,7 @@ class Cycle:
     model: np.ndarray
     library: np.ndarray
     transition: bool
+    observed: bool = True   # the marker was seen near both ends of the cycle
 
 
 def _interp_pose(t: np.ndarray, pose: np.ndarray, tq: np.ndarray) -> np.ndarray:
@@ -57,7 +58,21 @@ def body_displacement(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
 
 
 def cycles(log: Any, library: Any, track_t_log: np.ndarray, track_pose: np.ndarray,
-           sim_t: np.ndarray, sim_g: np.ndarray) -> list[Cycle]:
+           sim_t: np.ndarray, sim_g: np.ndarray, detected: np.ndarray | None = None,
+           max_gap_s: float = 0.15) -> list[Cycle]:
+    """Per-cycle motion. `detected` (bool per track row) marks frames with a detection; a
+    cycle whose start or end is farther than `max_gap_s` from one is flagged unobserved
+    (an occlusion: the smoother only bridges it) and left out of the summary."""
+    t_det = track_t_log if detected is None else track_t_log[np.asarray(detected, bool)]
+
+    def seen(tq: np.ndarray) -> np.ndarray:
+        if len(t_det) == 0:
+            return np.zeros(len(tq), bool)
+        i = np.clip(np.searchsorted(t_det, tq), 1, max(len(t_det) - 1, 1))
+        near = np.minimum(np.abs(t_det[i - 1] - tq), np.abs(t_det[np.minimum(i, len(t_det)
+                                                                           - 1)] - tq))
+        return near <= max_gap_s
+
     t_lo = max(track_t_log[0], sim_t[0])
     t_hi = min(track_t_log[-1], sim_t[-1])
     out: list[Cycle] = []
@@ -79,18 +94,22 @@ def cycles(log: Any, library: Any, track_t_log: np.ndarray, track_pose: np.ndarr
         md = body_displacement(_interp_pose(sim_t, sim_g, a), _interp_pose(sim_t, sim_g, b))
         lib = np.array([pred["dx_per_cycle_m"], pred["dy_per_cycle_m"],
                         pred["dtheta_per_cycle_rad"]], dtype=float)
+        obs = seen(a) & seen(b)
         for j in range(len(a)):
             out.append(Cycle(seg.gait, int(k[j]), float(a[j]), float(b[j]), tr[j], md[j], lib,
-                             bool(k[j] == 0)))
+                             bool(k[j] == 0), bool(obs[j])))
     return out
 
 
 def summarise(cyc: list[Cycle], include_transitions: bool = False) -> list[dict[str, Any]]:
     rows = []
     for g in dict.fromkeys(c.gait for c in cyc):
-        cs = [c for c in cyc if c.gait == g and (include_transitions or not c.transition)]
+        cs = [c for c in cyc if c.gait == g and c.observed
+              and (include_transitions or not c.transition)]
         if not cs:
-            cs = [c for c in cyc if c.gait == g]
+            cs = [c for c in cyc if c.gait == g and c.observed]
+        if not cs:
+            continue
         tr = np.array([c.tracked for c in cs])
         md = np.array([c.model for c in cs])
         err = tr - md
@@ -108,12 +127,13 @@ def write_cycles_csv(cyc: list[Cycle], path: str) -> None:
         f.write("# amoebot validation v1\n# units: t s (log clock), dx m, dy m (body frame at "
                 "cycle start), dtheta rad\n")
         w = csv.writer(f)
-        w.writerow(["gait", "cycle", "t0", "t1", "transition",
+        w.writerow(["gait", "cycle", "t0", "t1", "transition", "observed",
                     "tracked_dx", "tracked_dy", "tracked_dtheta",
                     "model_dx", "model_dy", "model_dtheta",
                     "library_dx", "library_dy", "library_dtheta"])
         for c in cyc:
             w.writerow([c.gait, c.index, f"{c.t0:.4f}", f"{c.t1:.4f}", int(c.transition),
+                        int(c.observed),
                         *(f"{v:.6g}" for v in (*c.tracked, *c.model, *c.library))])
     os.replace(tmp, path)
 

@@ -36,7 +36,7 @@ class Clip:
 
 
 VIDEO_START = 0.25   # truth time of the first frame (s): video and truth clocks differ
-OCCLUSION = (3.5, 5.5)
+OCCLUSION = (4.6, 6.6)
 
 
 @pytest.fixture(scope="session")
@@ -54,7 +54,7 @@ def clip(tmp_path_factory, robot) -> Clip:
     from amoebot.vision.track import track_video
 
     d = tmp_path_factory.mktemp("clip")
-    script = (("forward", 0.45, 0.45, 0.035), ("turn_ccw", 0.15, 0.5, 0.035))
+    script = (("forward", 0.45, 0.45, 0.007), ("turn_ccw", 0.1, 0.55, 0.007))
     run = make_run(d, robot, cycles_per_gait=2, script=script, latency_s=0.0)
     truth = read_truth(run.truth_path)
     layout = default_layout(truth.tank_m, robot_size=0.08)

@@ -193,8 +193,8 @@ class RobotLink:
     def _handle(self, pkt: proto.Packet, now: float) -> None:
         m = pkt.message
         if isinstance(m, proto.SessionReply):
-            if m.client_nonce != self.nonce and m.result != "taken_over":
-                return
+            if m.client_nonce != self.nonce:
+                return   # an answer meant for another pilot
             if m.result == "granted":
                 self.session = m.granted_session
                 self.state = "granted"
@@ -204,7 +204,7 @@ class RobotLink:
             elif m.result == "refused_busy":
                 self.state = "refused_busy"
                 self.on_event("another pilot holds the robot (use --take-over)")
-            elif m.result == "taken_over" and pkt.session == self.session and self.session:
+            elif m.result == "taken_over" and self.state == "granted":
                 self.state = "taken_over"
                 self.on_event("another pilot took the robot over")
             elif m.result == "released":

@@ -40,15 +40,16 @@ def wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def course(kind: str, tank_m: tuple[float, float], scale: float = 1.0) -> np.ndarray:
+def course(kind: str, tank_m: tuple[float, float], scale: float = 1.0, n8: int = 12
+           ) -> np.ndarray:
     """Waypoints (n, 2) in m. waypoints: a loop of four points around the tank centre;
-    figure-eight: twelve points along a lemniscate around two imaginary posts."""
+    figure-eight: `n8` (12) points along a lemniscate around two imaginary posts."""
     W, H = tank_m
     c = np.array([W / 2, H / 2])
     if kind == "waypoints":
         pts = np.array([[0.28 * W, 0.0], [0.0, 0.25 * H], [-0.28 * W, 0.0], [0.0, -0.25 * H]])
     elif kind == "figure-eight":
-        s = np.linspace(0, 2 * np.pi, 12, endpoint=False) + np.pi / 12
+        s = np.linspace(0, 2 * np.pi, n8, endpoint=False) + np.pi / n8
         pts = np.column_stack([0.32 * W * np.sin(s), 0.55 * H * np.sin(s) * np.cos(s)])
     else:
         raise ValueError(f"unknown mission {kind!r}: waypoints or figure-eight")
@@ -247,11 +248,13 @@ def plot_mission(pilot: WaypointPilot, tank_m: tuple[float, float], path: str, t
 
 def run_mission(kind: str, emu: Emulator, robot, gaits_path: str | None, log_path: str,
                 timeout_s: float = 1800.0, scale: float = 1.0, plot_path: str | None = None,
-                progress: bool = False, reach_m: float = REACH_M) -> MissionResult:
-    """Fly a mission in the lock-step emulator; returns the result (and writes the logs)."""
+                progress: bool = False, reach_m: float = REACH_M,
+                waypoints: np.ndarray | None = None) -> MissionResult:
+    """Fly a mission in the lock-step emulator; returns the result (and writes the logs).
+    `waypoints` (n, 2) m replaces the named course (tests fly shorter ones)."""
     lib = load_library(gaits_path)
     tank = (emu.tank.W, emu.tank.H)
-    wps = course(kind, tank, scale)
+    wps = course(kind, tank, scale) if waypoints is None else np.asarray(waypoints, float)
     sim = LockstepSim(emu)
     log = sim.log(log_path, robot.source, str(gaits_path) if gaits_path else "default")
     log.note(f"mission {kind}: waypoints {np.round(wps, 3).tolist()} m, reach {reach_m} m")

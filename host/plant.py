@@ -12,6 +12,7 @@ nothing), and a brown-out (the motor rail sags: every motor goes limp until powe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,12 +34,13 @@ class ActuatorPlant:
         self.vmax = np.asarray(robot.shape_speed_max, dtype=float)
         self.lo = np.asarray(robot.r_min, dtype=float)
         self.hi = np.asarray(robot.r_max, dtype=float)
+        self._vmax, self._lo, self._hi = self.vmax.tolist(), self.lo.tolist(), self.hi.tolist()
         r0 = 0.5 * (self.lo + self.hi) if r0 is None else np.asarray(r0, dtype=float)
         self.r = np.clip(r0, self.lo, self.hi).astype(float)
         self.goal = self.r.copy()
         self.rdot = np.zeros(3)
         self.rddot = np.zeros(3)
-        self.tau = np.array([servo_lag_s, servo_lag_s, actuator_lag_s])
+        self.tau = (servo_lag_s, servo_lag_s, actuator_lag_s)
         self.torque = True
         self.servo_alive = np.array([True, True])   # left, right answer on the bus
         self.powered = True
@@ -47,16 +49,23 @@ class ActuatorPlant:
         self.goal = np.clip(np.asarray(goal, dtype=float), self.lo, self.hi)
 
     def step(self, dt: float) -> PlantState:
-        """Advance dt (s). Exact for the lag when unsaturated, then the rate limit."""
-        moving = np.array([*(self.servo_alive & self.torque), self.torque]) & self.powered
-        # Velocity of a first-order lag, capped by the motor's speed.
-        v = (self.goal - self.r) * (1.0 - np.exp(-dt / self.tau)) / dt
-        v = np.clip(v, -self.vmax, self.vmax) * moving
-        r_new = np.clip(self.r + v * dt, self.lo, self.hi)
-        v = (r_new - self.r) / dt
-        self.rddot = (v - self.rdot) / dt
-        self.rdot = v
-        self.r = r_new
+        """Advance dt (s). Exact for the lag when unsaturated, then the rate limit.
+        Scalar arithmetic on the three axes: numpy costs more than the maths here."""
+        alive = (bool(self.servo_alive[0]), bool(self.servo_alive[1]), True)
+        on = self.torque and self.powered
+        r, goal, rdot_old = self.r.tolist(), self.goal.tolist(), self.rdot.tolist()
+        r_new, v_new, a_new = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        for k in range(3):
+            v = 0.0
+            if on and alive[k]:
+                # velocity of a first-order lag, capped by the motor's speed
+                v = (goal[k] - r[k]) * (1.0 - math.exp(-dt / self.tau[k])) / dt
+                v = min(max(v, -self._vmax[k]), self._vmax[k])
+            x = min(max(r[k] + v * dt, self._lo[k]), self._hi[k])
+            v_new[k] = (x - r[k]) / dt
+            a_new[k] = (v_new[k] - rdot_old[k]) / dt
+            r_new[k] = x
+        self.r, self.rdot, self.rddot = np.array(r_new), np.array(v_new), np.array(a_new)
         return PlantState(self.r.copy(), self.rdot.copy(), self.rddot.copy())
 
     def measured(self) -> np.ndarray:

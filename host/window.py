@@ -27,8 +27,9 @@ import numpy as np
 
 class PointField:
     """Fast single-point trilinear evaluation of a gait library ControlField (same
-    clamping to the grid box as the library's evaluator; zero gait -> zeros). Scalar
-    Python arithmetic plus one 8-row gather: ~10x faster than numpy on 3-vectors."""
+    clamping to the grid box as the library's evaluator; zero gait -> zeros). Pure Python
+    on floats over the grid as a list of 3-tuples: a numpy call per 3-vector costs more
+    than the arithmetic."""
 
     def __init__(self, field) -> None:
         self.zero = field.grid is None
@@ -39,30 +40,36 @@ class PointField:
         g = np.asarray(field.grid, dtype=float)
         self.res = [int(n) for n in g.shape[:3]]
         self.scale = [(n - 1) / (h - lo) for n, h, lo in zip(self.res, hi, self.lo, strict=True)]
-        self.flat = g.reshape(-1, 3)
-        s1, s2 = self.res[1] * self.res[2], self.res[2]
-        self.strides = (s1, s2)
-        self.offsets = np.array([a * s1 + b * s2 + c for a in (0, 1) for b in (0, 1)
-                                 for c in (0, 1)])
+        self.rows = [tuple(r) for r in g.reshape(-1, 3).tolist()]
+        self.s1, self.s2 = self.res[1] * self.res[2], self.res[2]
 
-    def __call__(self, r) -> np.ndarray:
+    def value(self, r0: float, r1: float, r2: float) -> tuple[float, float, float]:
         if self.zero:
-            return np.zeros(3)
-        idx, frac = [], []
-        for k in range(3):
-            u = (float(r[k]) - self.lo[k]) * self.scale[k]
+            return 0.0, 0.0, 0.0
+        ii, ff = [0, 0, 0], [0.0, 0.0, 0.0]
+        for k, v in enumerate((r0, r1, r2)):
+            u = (v - self.lo[k]) * self.scale[k]
             top = self.res[k] - 1
             u = 0.0 if u < 0.0 else (top if u > top else u)
             i = min(int(u), top - 1)
-            idx.append(i)
-            frac.append(u - i)
-        fa, fb, fc = frac
-        w = np.array([(1 - fa) * (1 - fb) * (1 - fc), (1 - fa) * (1 - fb) * fc,
-                      (1 - fa) * fb * (1 - fc), (1 - fa) * fb * fc,
-                      fa * (1 - fb) * (1 - fc), fa * (1 - fb) * fc,
-                      fa * fb * (1 - fc), fa * fb * fc])
-        base = idx[0] * self.strides[0] + idx[1] * self.strides[1] + idx[2]
-        return w @ self.flat[base + self.offsets]
+            ii[k] = i
+            ff[k] = u - i
+        fa, fb, fc = ff
+        base = ii[0] * self.s1 + ii[1] * self.s2 + ii[2]
+        rows, s1, s2 = self.rows, self.s1, self.s2
+        out = [0.0, 0.0, 0.0]
+        for da, wa in ((0, 1.0 - fa), (1, fa)):
+            for db, wb in ((0, 1.0 - fb), (1, fb)):
+                k = base + da * s1 + db * s2
+                w0, w1 = wa * wb * (1.0 - fc), wa * wb * fc
+                r_lo, r_hi = rows[k], rows[k + 1]
+                out[0] += w0 * r_lo[0] + w1 * r_hi[0]
+                out[1] += w0 * r_lo[1] + w1 * r_hi[1]
+                out[2] += w0 * r_lo[2] + w1 * r_hi[2]
+        return out[0], out[1], out[2]
+
+    def __call__(self, r) -> np.ndarray:
+        return np.array(self.value(float(r[0]), float(r[1]), float(r[2])))
 
 
 @dataclass
@@ -137,14 +144,15 @@ class WindowPlanner:
     def integrate(self, gait: str, r0: np.ndarray) -> np.ndarray:
         """(points, 3) setpoints: r0 then Euler steps of the gait's field (limits kept)."""
         f = self.fields[gait]
-        out = np.empty((self.points, 3))
-        lo, hi = self.lo, self.hi
-        r = np.clip(np.asarray(r0, dtype=float), lo, hi)
+        lo, hi = self.lo.tolist(), self.hi.tolist()
+        r = np.clip(np.asarray(r0, dtype=float), self.lo, self.hi).tolist()
         dt = self.period
-        for i in range(self.points):   # sequential by nature (each step needs the last)
-            out[i] = r
-            r = r + dt * f(r)
-            np.clip(r, lo, hi, out=r)
+        rows = []
+        for _ in range(self.points):   # sequential by nature (each step needs the last)
+            rows.append(tuple(r))
+            c = f.value(r[0], r[1], r[2])
+            r = [min(max(r[k] + dt * c[k], lo[k]), hi[k]) for k in range(3)]
+        out = np.array(rows)
         return out
 
     def next_window(self, gait: str, t_start: float, telemetry_cmd: np.ndarray | None = None,

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+
 from amoebot.host.clock import DeadlineScheduler, RealClock, VirtualClock
 from amoebot.host.faults import FaultSpec, FaultSpecError, UdpFaultRelay, VirtualNetwork
 from amoebot.host.inputs import (

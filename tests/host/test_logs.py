@@ -6,10 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from scipy.io import loadmat
+
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.pilot_log import PilotLogWriter, export_mat, read_pilot_log
 from amoebot.shared.truth_log import TruthLogWriter, read_truth
-from scipy.io import loadmat
 
 
 def _truth(tmp_path, n=50):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from amoebot.host.plant import ActuatorPlant
 from amoebot.host.swimmer import FreeSwimmer, JacobianTable
 from amoebot.host.tank import Tank, TankError, parse_tank

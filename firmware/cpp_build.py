@@ -16,7 +16,6 @@ folder this file is in.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shutil
@@ -137,7 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         r = run_fuzzer(bdir, name, args.fuzz_seconds, bdir / "corpus" / name)
         print(f"{name}: {r['runs']} executions in {r['seconds']} s, exit {r['returncode']}")
     size = arm_size(bdir)
-    print(json.dumps({k: v for k, v in size.items() if k != "undefined"}, indent=1))
+    print(f"core on cortex-m0plus -Os: flash {size['flash_bytes']} B of {FLASH_BUDGET}, "
+          f"static RAM {size['ram_bytes']} B of {RAM_BUDGET}; needs from outside: "
+          + (", ".join(size["undefined"]) or "nothing"))
+    if size["forbidden_symbols"]:
+        print("FORBIDDEN: " + ", ".join(size["forbidden_symbols"]))
     ok = (size["flash_bytes"] <= FLASH_BUDGET and size["ram_bytes"] <= RAM_BUDGET
           and not size["forbidden_symbols"])
     return 0 if ok else 1

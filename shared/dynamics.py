@@ -100,30 +100,37 @@ def rotation(theta):
     return np.array([[c, -s], [s, c]])
 
 
-def _block(model: AmoebotModel, r, rdot):
+def _active_rows(model: AmoebotModel) -> np.ndarray:
+    """Element-velocity rows (2 per element) that feel any drag: with the thesis'
+    coefficients only the lateral ones do, which halves the work of every stage."""
+    w = np.tile(model.rho[2:4], len(model.ell)) + np.tile(model.rho[4:6], len(model.ell))
+    return np.flatnonzero(w != 0)
+
+
+def _block(model: AmoebotModel, r, rdot, rows: np.ndarray):
     """Everything the RK stages need at shapes r (n, 3), computed in one vectorised pass.
 
-    Element Jacobians are flattened to (n, 2E, 3) so that a stage is two small matrix
-    products: v = Jg xi + Jr rdot, drag = Jg^T f(v).
+    Element Jacobians are flattened to (n, 2E, 3) and cut to the rows that feel drag, so
+    that a stage is two small matrix products: v = Jg xi + Jr rdot, drag = Jg^T f(v).
     """
     J = model.jacobians(r)
     M = model.mass_matrix(r, J)
     n, E = J.shape[0], J.shape[1]
     Minv = np.linalg.inv(M[:, :3, :3])
     Mgr_rdot = np.einsum("nij,nj->ni", M[:, :3, 3:], rdot)
-    Jg = np.ascontiguousarray(J[..., :3].reshape(n, 2 * E, 3))
+    Jg = np.ascontiguousarray(J[..., :3].reshape(n, 2 * E, 3)[:, rows])
     JgT = np.ascontiguousarray(np.swapaxes(Jg, 1, 2))
-    Jr_rdot = np.einsum("neij,nj->nei", J[..., 3:], rdot).reshape(n, 2 * E)
+    Jr_rdot = np.einsum("neij,nj->nei", J[..., 3:], rdot).reshape(n, 2 * E)[:, rows]
     return Minv, Mgr_rdot, Jg, JgT, Jr_rdot
 
 
 class _Rhs:
     """Right-hand side of (g, p) for one precomputed shape sample."""
 
-    def __init__(self, model: AmoebotModel) -> None:
+    def __init__(self, model: AmoebotModel, rows: np.ndarray) -> None:
         ell = np.repeat(model.ell, 2)
-        self.w_lin = ell * np.tile(model.rho[2:4], len(model.ell))
-        self.w_quad = ell * np.tile(model.rho[4:6], len(model.ell))
+        self.w_lin = (ell * np.tile(model.rho[2:4], len(model.ell)))[rows]
+        self.w_quad = (ell * np.tile(model.rho[4:6], len(model.ell)))[rows]
         self.has_lin = bool(np.any(self.w_lin))
         self.has_quad = bool(np.any(self.w_quad))
 
@@ -171,7 +178,8 @@ def simulate_free(
     if n < 1:
         raise ValueError(f"simulate_free: t_end ({t_end} s) must exceed the start ({t0} s)")
     ts = t0 + dt * np.arange(n + 1)
-    rhs = _Rhs(model)
+    rows = _active_rows(model)
+    rhs = _Rhs(model, rows)
 
     r0, rd0, _ = traj(np.array([t0]))
     M0 = model.mass_matrix(r0)[0]
@@ -193,7 +201,7 @@ def simulate_free(
         # samples at t_k, t_k + dt/2, ..., t_k1: even indices are steps, odd are midpoints
         tt = t0 + dt * np.arange(2 * k0, 2 * k1 + 1) / 2.0
         r, rd, _ = traj(tt)
-        Minv, Mgr, Jg, JgT, Jr = _block(model, r, rd)
+        Minv, Mgr, Jg, JgT, Jr = _block(model, r, rd, rows)
         for k in range(k0, k1):
             i = 2 * (k - k0)
             a = (Minv[i], Mgr[i], Jg[i], JgT[i], Jr[i])
@@ -227,14 +235,15 @@ class FreeSwimmer:
         M0 = model.mass_matrix(r0)
         self.p = M0[:3, 3:] @ rdot0
         self.xi = np.zeros(3)
-        self._rhs = _Rhs(model)
+        self._rows = _active_rows(model)
+        self._rhs = _Rhs(model, self._rows)
 
     def step(self, dt: float, r0, rdot0, r1, rdot1, f_ext=None) -> None:
         r0, rd0, r1, rd1 = (np.asarray(x, dtype=float) for x in (r0, rdot0, r1, rdot1))
         r_mid = 0.5 * (r0 + r1) + dt / 8.0 * (rd0 - rd1)
         rd_mid = 1.5 * (r1 - r0) / dt - 0.25 * (rd0 + rd1)
         Minv, Mgr, Jg, JgT, Jr = _block(
-            self.model, np.stack([r0, r_mid, r1]), np.stack([rd0, rd_mid, rd1])
+            self.model, np.stack([r0, r_mid, r1]), np.stack([rd0, rd_mid, rd1]), self._rows
         )
         g, p, rhs = self.g, self.p, self._rhs
         a = (Minv[0], Mgr[0], Jg[0], JgT[0], Jr[0], f_ext)

@@ -66,7 +66,7 @@ def test_sketch_and_hal_type_check_against_stand_in_headers(build):
     objs = list(build[0].glob("CMakeFiles/standin_typecheck.dir/**/*.o"))
     names = {o.name for o in objs}
     assert any(n.startswith("amoebot_ino") for n in names)
-    assert {"hal_board.cpp.o", "hal_wifi.cpp.o", "hal_actuators.cpp.o"} <= names
+    assert {"hal_board.cpp.o", "hal_wifi.cpp.o", "hal_actuators.cpp.o", "hal_watchdog.cpp.o"} <= names
 
 
 def test_only_hal_files_include_hardware_headers():

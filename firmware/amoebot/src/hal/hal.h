@@ -5,7 +5,8 @@
 // Tasks (FreeRTOS_SAMD21, stack sizes in 32-bit words, priorities high to low):
 //   control  100 Hz  read servos, advance the core, write servo goals and the RC pulse
 //   comms    200 Hz  every WiFi call: drain UDP (bounded), TCP port 80, send outgoing
-//   status    20 Hz  deck LED from the core, watchdog kick
+//   status    20 Hz  deck LED from the core; kicks the SAMD21 watchdog (2 s) only when
+//                    control and comms both checked in since the last kick
 // Telemetry (10 Hz) is produced by the core's control ticks and sent by comms.
 #pragma once
 #include <stdint.h>

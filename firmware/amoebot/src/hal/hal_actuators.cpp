@@ -82,6 +82,7 @@ void control_task(void*) {
       g_dxl.setGoalPosition(amb::cfg::kRightId, float(o.right_goal_counts));
       g_actuator.writeMicroseconds(o.actuator_pulse_us);
     }
+    watchdog_alive(kAliveControl);
     vTaskDelayUntil(&last, period);
   }
 }

@@ -23,6 +23,7 @@ void status_task(void*) {
       on = g_core.led();
     }
     digitalWrite(kLedPin, on ? HIGH : LOW);
+    watchdog_kick_if_alive();
     vTaskDelayUntil(&last, pdMS_TO_TICKS(50));  // never delay() inside a task (PITFALLS)
   }
 }
@@ -56,6 +57,7 @@ void start() {
   xTaskCreate(control_task, "control", 384, nullptr, tskIDLE_PRIORITY + 3, nullptr);
   xTaskCreate(comms_task, "comms", 512, nullptr, tskIDLE_PRIORITY + 2, nullptr);
   xTaskCreate(status_task, "status", 192, nullptr, tskIDLE_PRIORITY + 1, nullptr);
+  watchdog_start();  // after the slow AP start-up, before the tasks run
   vTaskStartScheduler();
   for (;;) {
   }

@@ -23,6 +23,13 @@ class CoreLock {
   CoreLock& operator=(const CoreLock&) = delete;
 };
 
+// Watchdog (hal_watchdog.cpp): tasks check in, the status task kicks when all did.
+constexpr uint8_t kAliveControl = 1;
+constexpr uint8_t kAliveComms = 2;
+void watchdog_start();
+void watchdog_alive(uint8_t who);
+void watchdog_kick_if_alive();
+
 // Task bodies (hal_actuators.cpp, hal_wifi.cpp)
 void actuators_setup();
 void control_task(void* arg);

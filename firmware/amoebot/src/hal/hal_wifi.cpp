@@ -82,6 +82,7 @@ void comms_task(void*) {
         g_client.write(buf, n);
       }
     }
+    watchdog_alive(kAliveComms);
     vTaskDelayUntil(&last, pdMS_TO_TICKS(5));
   }
 }

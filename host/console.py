@@ -59,8 +59,11 @@ class TerminalKeys:
 
     def __init__(self, stream=None) -> None:
         self.stream = stream or sys.stdin
-        self.fd = self.stream.fileno()
-        self.ok = os.isatty(self.fd)
+        try:
+            self.fd = self.stream.fileno()
+            self.ok = os.isatty(self.fd)
+        except (OSError, ValueError):   # no real stdin (piped, test runner): no keys
+            self.fd, self.ok = -1, False
         self._saved = None
 
     @contextlib.contextmanager

@@ -12,6 +12,8 @@ using namespace ControlTableItem;
 namespace amb_hal {
 
 namespace {
+constexpr uint32_t kFactoryBaud = 57600;
+constexpr int32_t kDxlBaudCode = 3;  // XL430 control table: BAUD_RATE 3 = 1 Mbit/s
 DynamixelShield g_dxl;
 Servo g_actuator;
 bool g_torque_applied = false;
@@ -25,9 +27,18 @@ void configure_servo(uint8_t id, int32_t min_counts, int32_t max_counts) {
   g_dxl.writeControlTableItem(RETURN_DELAY_TIME, id, 0);  // default 500 us (PITFALLS)
 }
 
+// The motor battery (3S LiPo) powers the servos, so the left servo's own input-voltage
+// reading (XL430 PRESENT_INPUT_VOLTAGE, 0.1 V units) measures it with no extra wiring.
+// Read once a second (every kBatteryEvery control cycles) to keep the bus free.
+constexpr uint32_t kBatteryEvery = 100;
+float g_battery_v = 0.0f;
+uint32_t g_cycle = 0;
 float battery_volts() {
-  // MKR boards: ADC_BATTERY through a 1.2k/330k divider of the JST cell (4.3 V full).
-  return float(analogRead(ADC_BATTERY)) * (3.3f / 1023.0f) * (1.2f + 0.33f) / 1.2f;
+  if (g_cycle++ % kBatteryEvery == 0) {
+    const int32_t raw = g_dxl.readControlTableItem(PRESENT_INPUT_VOLTAGE, amb::cfg::kLeftId);
+    if (g_dxl.getLastLibErrCode() == 0) g_battery_v = 0.1f * float(raw);
+  }
+  return g_battery_v;
 }
 
 void read_servos(int32_t* left, int32_t* right, bool* l_ok, bool* r_ok) {
@@ -38,11 +49,25 @@ void read_servos(int32_t* left, int32_t* right, bool* l_ok, bool* r_ok) {
   *left = int32_t(l);
   *right = int32_t(r);
 }
+
+// XL430s ship at 57600 bit/s: move any servo found there to kDxlBaud once.
+void ensure_bus_baud(uint8_t id) {
+  g_dxl.begin(kDxlBaud);
+  if (g_dxl.ping(id)) return;
+  g_dxl.begin(kFactoryBaud);
+  if (g_dxl.ping(id)) {
+    g_dxl.torqueOff(id);
+    g_dxl.writeControlTableItem(BAUD_RATE, id, kDxlBaudCode);
+  }
+  g_dxl.begin(kDxlBaud);
+}
+
 }  // namespace
 
 void actuators_setup() {
-  g_dxl.begin(kDxlBaud);
   g_dxl.setPortProtocolVersion(2.0f);
+  ensure_bus_baud(amb::cfg::kLeftId);
+  ensure_bus_baud(amb::cfg::kRightId);
   configure_servo(amb::cfg::kLeftId, amb::cfg::kLeftMinCounts, amb::cfg::kLeftMaxCounts);
   configure_servo(amb::cfg::kRightId, amb::cfg::kRightMinCounts, amb::cfg::kRightMaxCounts);
   int32_t l = 0, r = 0;

@@ -125,7 +125,11 @@ def run_filter(t: np.ndarray, z: np.ndarray, s: FilterSettings | None = None) ->
                     quality[k] = RESET
                     gated_run = 0
         xs[k], Ps[k] = kf.x, kf.P
-    x_s, P_s, _, _ = rts_smoother(xs[first:], Ps[first:], Fs[first:], Qs[first:])
+    # filterpy's smoother wants at index k the transition from k to k + 1 (Fs/Qs above
+    # hold k - 1 to k); the last entry is unused.
+    F_next = np.concatenate([Fs[first + 1:], np.eye(6)[None]])
+    Q_next = np.concatenate([Qs[first + 1:], np.zeros((1, 6, 6))])
+    x_s, P_s, _, _ = rts_smoother(xs[first:], Ps[first:], F_next, Q_next)
     x_smooth = xs.copy()
     P_smooth = Ps.copy()
     x_smooth[first:], P_smooth[first:] = x_s, P_s

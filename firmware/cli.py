@@ -34,7 +34,7 @@ def flash(port: str, binary: Path | None, dry_run: bool, sketch: Path, build_dir
     """
     with tempfile.TemporaryDirectory(prefix="amoebot-flash-") as tmp:
         bdir = build_dir or Path(tmp)
-        plan = fl.plan(port, binary, sketch, bdir)
+        plan = fl.plan(port, binary, sketch, bdir, strict=not dry_run)
         if dry_run:
             for step in plan.describe():
                 click.echo(step)

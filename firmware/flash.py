@@ -147,9 +147,10 @@ class Plan:
     binary: Path
     port: str
     bossac: list[str]
+    warnings: tuple[str, ...] = ()
 
     def describe(self) -> list[str]:
-        steps = []
+        steps = [f"# warning: {w}" for w in self.warnings]
         if self.compile:
             steps.append(" ".join(self.compile))
         steps.append(f"open {self.port} at {TOUCH_BAUD} baud and close it (reset to bootloader)")
@@ -159,27 +160,36 @@ class Plan:
 
 
 def plan(port: str, binary: Path | None, sketch: Path, build_dir: Path,
-         lister: Callable[[], list[Port]] | None = None) -> Plan:
-    """Resolve the port and the tools; nothing is run yet."""
+         lister: Callable[[], list[Port]] | None = None, strict: bool = True) -> Plan:
+    """Resolve the port and the tools; nothing is run yet. With ``strict=False`` (dry
+    run) a missing tool is a warning and its bare name stands in the printed command."""
+    warnings: list[str] = []
+
+    def tool(name: str, hint: str) -> str:
+        path = shutil.which(name)
+        if path is None:
+            if strict:
+                raise FlashError(hint)
+            warnings.append(hint)
+            return name
+        return path
+
     if port == "auto":
         port = find_board((lister or list_ports)()).device
     port = validate_port(port)
-    bossac = shutil.which("bossac")
-    if bossac is None:
-        raise FlashError("bossac is not installed: apt install bossa-cli (1.9.1)")
+    bossac = tool("bossac", "bossac is not installed: apt install bossa-cli (1.9.1)")
     if binary is not None:
         binary = Path(binary)
         if binary.suffix != ".bin":
             raise FlashError(f"--binary {binary}: expected a .bin image (bossac writes raw "
                              "binaries, not .elf/.hex)")
-        return Plan(None, binary, port, bossac_argv(bossac, port, binary))
-    cli = shutil.which("arduino-cli")
-    if cli is None:
-        raise FlashError(INSTALL_HINT)
+        return Plan(None, binary, port, bossac_argv(bossac, port, binary), tuple(warnings))
+    cli = tool("arduino-cli", INSTALL_HINT)
     if not (sketch / "sketch.yaml").exists():
         raise FlashError(f"{sketch}: no sketch.yaml (pass --sketch firmware/amoebot)")
     out = build_dir / f"{sketch.name}.ino.bin"
-    return Plan(compile_argv(cli, sketch, build_dir), out, port, bossac_argv(bossac, port, out))
+    return Plan(compile_argv(cli, sketch, build_dir), out, port, bossac_argv(bossac, port, out),
+                tuple(warnings))
 
 
 def _run(step: str, argv: list[str], echo: Callable[[str], None]) -> None:

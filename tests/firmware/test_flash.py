@@ -193,3 +193,15 @@ def test_auto_port_finds_exactly_one_board():
         fl.find_board([*ports, fl.Port("/dev/ttyACM4", 0x2341, 0x0054)])
     with pytest.raises(fl.FlashError, match="no Arduino MKR WiFi 1010"):
         fl.find_board(ports[:1])
+
+
+def test_dry_run_without_tools_warns_and_still_prints_the_plan(tmp_path, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    r = CliRunner().invoke(cli, ["flash", "--dry-run", "--port", "/dev/ttyACM0", "--build-dir",
+                                 str(tmp_path / "b")])
+    assert r.exit_code == 0, r.output
+    lines = r.output.strip().splitlines()
+    assert lines[0].startswith("# warning: bossac is not installed")
+    assert lines[1].startswith("# warning: arduino-cli is not installed")
+    assert lines[2].startswith("arduino-cli compile --profile amoebot")
+    assert lines[-1].startswith("bossac --port=/dev/ttyACM0 -U -i -e -w -v --offset=0x2000")

@@ -13,17 +13,19 @@ constraints, bootstrap over trials, leave-trials-out validation (NRMSE, R^2).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import signal
+from scipy import optimize, signal
 
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.hydro import AmoebotModel
 from amoebot.shared.regressor import regressor
 from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
 from amoebot.sysid_rig.geometry import BODY_ROWS, CHANNELS, RigGeometry
+from amoebot.sysid_rig.mount import Mount, find_ring, still_segments
 from amoebot.sysid_rig.session import Session, Trial
 from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, gram_blocks, parse_constraint
 
@@ -44,6 +46,7 @@ class FitOptions:
     fit_rate_hz: float | None = None  # None: min(fs, 10 x cutoff)
     use_commanded: bool = False
     direction: str | None = None  # only trials of this direction
+    mount: str = "cutoff"  # cutoff: cut below the mount resonance; model: fit it; off
     bootstrap: int = 200
     folds: int = 5
     seed: int = 0
@@ -88,12 +91,16 @@ def default_cutoff(fs: float) -> float:
     return float(min(20.0, 0.2 * fs))
 
 
+@functools.lru_cache(maxsize=64)
+def _butter(order: int, cutoff: float, fs: float) -> np.ndarray:
+    return signal.butter(order, cutoff, fs=fs, output="sos")
+
+
 def lowpass(x: np.ndarray, cutoff: float, fs: float, order: int) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (forward-backward: no delay)."""
     if not 0 < cutoff < 0.5 * fs:
         raise FitError(f"cut-off {cutoff:g} Hz must lie in (0, {0.5 * fs:g}) Hz (Nyquist)")
-    sos = signal.butter(order, cutoff, fs=fs, output="sos")
-    return signal.sosfiltfilt(sos, x, axis=0)
+    return signal.sosfiltfilt(_butter(int(order), float(cutoff), float(fs)), x, axis=0)
 
 
 def sensor_grid(trial: Trial) -> tuple[np.ndarray, np.ndarray, float]:
@@ -183,25 +190,6 @@ def _nrmse_r2(y: np.ndarray, yhat: np.ndarray) -> tuple[float, float]:
     return nrmse, r2
 
 
-def _resonance(resid: list[np.ndarray], f_fit: float) -> tuple[float | None, float]:
-    """Frequency (Hz) of a narrow peak in the fit residual's spectrum, and its prominence."""
-    nper = min(int(2 * f_fit), min(len(x) for x in resid))  # 0.5 Hz resolution
-    if nper < 32:
-        return None, 0.0
-    psd = None
-    for x in resid:
-        f, p = signal.welch(x, fs=f_fit, nperseg=nper, axis=0)
-        p = p.sum(axis=1)
-        psd = p if psd is None else psd + p
-    band = (f >= 2.0) & (f <= 0.45 * f_fit)
-    if band.sum() < 5:
-        return None, 0.0
-    fb, pb = f[band], psd[band]
-    k = int(np.argmax(pb))
-    prominence = float(pb[k] / np.median(pb))
-    return (float(fb[k]) if prominence > 20.0 and 0 < k < len(pb) - 1 else None), prominence
-
-
 def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                 progress: Any = None, timings: dict[str, float] | None = None) -> FitResult:
     """Fit ``session``'s complete trials; see the module docstring for the pipeline."""
@@ -246,12 +234,13 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     model = rig_model(robot, geom)
 
     def regress(preps: list[Prepared]) -> list[np.ndarray]:
-        """Full-rate regressor rows; zero (exactly) where the fin does not move."""
+        """Full-rate regressor rows; zero where the fin does not move (below 1e-6 of its
+        peak rate, the filter's tails: what is dropped is far below the sensor noise)."""
         out = []
         for p in preps:
             R = np.zeros((len(grid), nr, 6))
             act = np.abs(p.rd).max(1) + np.abs(p.rdd).max(1) * 1e-2
-            live = np.flatnonzero(act > 1e-9 * max(act.max(), 1e-300))
+            live = np.flatnonzero(act > 1e-6 * max(act.max(), 1e-300))
             if len(live):
                 R[live] = regressor_chunked(model, p.r[live], p.rd[live], p.rdd[live])[:, rows]
             out.append(R)
@@ -259,18 +248,16 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                 progress()
         return out
 
-    R_raw = regress(prepared)
-    lap("regressor")
     obs = [p.obs_raw[:, rows] for p in prepared]
 
-    def build(f_c: float, Rs: list[np.ndarray]):
+    def build(f_c: float, Rs: list[np.ndarray], obs_: list[np.ndarray]):
         # The SAME zero-phase filter on both sides of O = R rho, at the sensor's rate, then
         # every step-th row: unbiased however low the cut-off, although the model is
         # nonlinear in the shape (and its regressor has broadband content where tape
         # elements pass from straight to arc, which a filter on the forces alone would alias
         # into the fit).
         Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in Rs]
-        Of = [lowpass(o, f_c, fs, opts.order)[idx][win] for o in obs]
+        Of = [lowpass(o, f_c, fs, opts.order)[idx][win] for o in obs_]
         return Rf, [(R.reshape(-1, 6), O.reshape(-1)) for R, O in zip(Rf, Of, strict=True)]
 
     def solve(blocks):
@@ -279,11 +266,11 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         x = rho[prob.idx]
         return rho, float(c.sum() - 2 * g.sum(0) @ x + x @ H.sum(0) @ x), (H, g, c, scale)
 
-    def search_lag(f_c: float) -> float:
+    def search_lag(f_c: float, Rs: list[np.ndarray], obs_: list[np.ndarray]) -> float:
         """Force-vs-shape clock offset (s) minimising the residual (cheap approximation:
         the low-passed force is shifted, which is smooth enough to interpolate)."""
-        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in R_raw]
-        Ofull = [lowpass(o, f_c, fs, opts.order) for o in obs]
+        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in Rs]
+        Ofull = [lowpass(o, f_c, fs, opts.order) for o in obs_]
         pos = idx[win].astype(float)
         n = len(grid)
 
@@ -310,29 +297,66 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                 shift += float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
         return shift / fs
 
+    def mount_model(ring: Mount, R_base: list[np.ndarray], obs_: list[np.ndarray]
+                    ) -> tuple[Mount, list[np.ndarray]]:
+        # O = (R + g (R_G - R)) rho: linear in rho for a given g, and the filters are linear
+        # too, so filter R and R_G once and search g in [0, 1]
+        unit = Mount(ring.f0_hz, ring.zeta, 1.0, ring.fit_r2)
+        R_G = [unit.filter(R, fs) for R in R_base]
+        Rf0, blocks0 = build(f_c, R_base, obs_)
+        RfG, _ = build(f_c, R_G, obs_)
+        Ofl = [b[1] for b in blocks0]
+
+        def cost_g(gain: float) -> float:
+            bl = [((R0 + gain * (RG - R0)).reshape(-1, 6), O)
+                  for R0, RG, O in zip(Rf0, RfG, Ofl, strict=True)]
+            return solve(bl)[1]
+
+        g_opt = optimize.minimize_scalar(cost_g, bounds=(0.0, 1.0), method="bounded",
+                                         options={"xatol": 1e-4}).x
+        m = Mount(ring.f0_hz, ring.zeta, float(g_opt), ring.fit_r2)
+        return m, [R + m.gain * (RG - R) for R, RG in zip(R_base, R_G, strict=True)]
+
     f_c = f_c0
-    lag = opts.lag_s if opts.lag_s is not None else search_lag(f_c)
+    mount = ring = None
+    if opts.mount in ("model", "cutoff"):
+        # the cantilever ring of the mount, seen while the fin is still after its motion
+        ring = find_ring(still_segments([p.rd for p in prepared], obs, fs), fs)
+        if ring is not None and opts.mount == "cutoff" and opts.cutoff_hz is None:
+            mount = ring
+            f_c = min(f_c, 0.5 * ring.f0_hz)
+    # Clock alignment on a few trials (directions alternate, so both are in): the lag is
+    # one number; the full regressor is then built once, at that lag.
+    lag = opts.lag_s or 0.0
+    if opts.lag_s is None:
+        sub = list(range(min(len(trials), 6)))
+        obs_sub = [obs[i] for i in sub]
+        R_sub = regress([prepared[i] for i in sub])
+        lap("regressor")
+        lag = search_lag(f_c, R_sub, obs_sub)
+        lap("align")
+        for _ in range(2 if ring is not None and opts.mount == "model" else 0):
+            # again with the mount's ring in the model, at the shapes of the current lag
+            R_sub = regress([prepare_trial(trials[i], geom, opts, grid, fs, f_sh, lag)
+                             for i in sub])
+            lap("regressor")
+            _, R_sub_h = mount_model(ring, R_sub, obs_sub)
+            d_lag = search_lag(f_c, R_sub_h, obs_sub)
+            lap("align")
+            lag += d_lag
+            if abs(d_lag) < 0.05 / fs:
+                break
     if lag != 0.0:
         prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh, lag) for t in trials]
-        R_raw = regress(prepared)
-    lap("align")
-    rho, _, _ = solve(build(f_c, R_raw)[1])
-    f_res, prom = None, 0.0
-    if opts.cutoff_hz is None:
-        # A lightly damped mount rings in the residual: cut below it. The thesis (§4.3.2)
-        # kept the ring in the signal; filtering both sides alike removes it without bias.
-        sel = np.flatnonzero((grid >= lo_t) & (grid <= hi_t))
-        resid = [o[sel] - (R[sel] @ rho) for o, R in zip(obs, R_raw, strict=True)]
-        rel = np.sqrt(sum(np.sum(x**2) for x in resid) / max(
-            sum(np.sum(o[sel] ** 2) for o in obs), 1e-300))
-        # only a residual worth a percent of the signal can hide a mount resonance
-        if rel > 0.01:
-            f_res, prom = _resonance(resid, fs)
-        if f_res is not None and 0.5 * f_res < f_c:
-            f_c = 0.5 * f_res
-    Rf, blocks = build(f_c, R_raw)
-    rho, _, (H, g, c, scale) = solve(blocks)
-    shift = lag * fs
+        lap("preprocess")
+    R_raw = regress(prepared)
+    lap("regressor")
+    if ring is not None and opts.mount == "model":
+        mount, R_raw = mount_model(ring, R_raw, obs)
+    lag_used = lag
+    Rf, blocks = build(f_c, R_raw, obs)
+    rho, _, (H, g, _c, scale) = solve(blocks)
+    shift = lag_used * fs
     lap("solve")
 
     # bootstrap over trials (resample whole trials: their noise and ringing are correlated)
@@ -374,10 +398,10 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
             "shape_cutoff_hz": f_sh,
             "chosen": ("user" if opts.cutoff_hz else
                        f"default min(20 Hz, 0.2 fs) = {f_c0:g} Hz"
-                       + (f", lowered to half the {f_res:.2f} Hz resonance found in the "
-                          f"residual (peak/median {prom:.0f})" if f_c != f_c0 else "")),
-            "resonance_hz": f_res,
+                       + (" lowered to half the mount resonance" if f_c != f_c0 else "")),
         },
+        "mount": {"handling": opts.mount,
+                  "resonance": mount.as_dict() if mount is not None else None},
         "lag_s": shift / fs,
         "lag": "searched (force clock relative to shape clock)" if opts.lag_s is None
                else "given",

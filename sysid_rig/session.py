@@ -59,7 +59,7 @@ _UNITS_LINE = (
     "first sample), seq ft_seq status flag 1, Fx Fy Fz N, Tx Ty Tz N*m (raw sensor axes, "
     "tare not subtracted), a_cmd a_meas rad, D_cmd D_meas m"
 )
-_FMT = ["%.6f", "%.6f", "%d", "%d", "%d", "%d"] + ["%.7g"] * 6 + ["%.9g"] * 4
+_FMT = ["%.6f", "%.6f", "%d", "%d", "%d", "%d"] + ["%.9g"] * 10
 
 
 def now_iso() -> str:

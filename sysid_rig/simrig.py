@@ -81,16 +81,20 @@ class SensorModel:
         if name == "noiseless":
             return cls()
         if name == "realistic":
-            # ~2-3 % of the sweep's peak force as white noise, bias and drift of a strain
-            # gauge, and a visible 8 Hz cantilever ring like Fig. 4.6.
+            # ~2 % of the sweep's peak force as white noise, bias and drift of a strain
+            # gauge, a visible cantilever ring (Fig. 4.6) and the servo's lag. The angle is
+            # reported unquantised: a 4096-count encoder read at 1 kHz is a staircase whose
+            # second difference swamps rho_m_x (docs/rig.md); add it with
+            # servo_counts_per_rev=4096 and fit the commanded shape instead.
             return cls(
                 noise_N=0.05,
                 noise_Nm=0.005,
                 bias_N=0.5,
                 drift_N=0.02,
-                resonance_gain=0.3,
+                resonance_hz=15.0,
+                resonance_zeta=0.05,
+                resonance_gain=0.25,
                 servo_delay_s=0.02,
-                servo_counts_per_rev=4096,
             )
         raise ValueError(f"unknown sensor preset {name!r} (noiseless, realistic)")
 

@@ -153,8 +153,11 @@ def decode_payload(msg_name: str, payload: bytes) -> dict[str, Any]:
     m = _messages()[msg_name]
     fmt = "<" + _fields_fmt(m["fields"])
     fixed = struct.calcsize(fmt)
-    if len(payload) < fixed:
-        raise ProtocolError("bad_length", f"{msg_name} payload {len(payload)} < {fixed} bytes")
+    # Check order (the firmware's too): length of a fixed-size message, then field ranges,
+    # then a repeated group's exact length, then its points.
+    if len(payload) < fixed or ("repeat" not in m and len(payload) != fixed):
+        raise ProtocolError("bad_length", f"{msg_name} payload {len(payload)} bytes, expected "
+                            f"{fixed}" + (" or more" if "repeat" in m else ""))
     vals = list(struct.unpack_from(fmt, payload))
     raw: dict[str, Any] = {}
     for f in m["fields"]:
@@ -178,8 +181,6 @@ def decode_payload(msg_name: str, payload: bytes) -> dict[str, Any]:
                  strict=True)}
             for i in range(n)
         ]
-    elif len(payload) != fixed:
-        raise ProtocolError("bad_length", f"{msg_name} payload {len(payload)} != {fixed} bytes")
     return raw
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from importlib import resources
 
 import numpy as np
@@ -128,3 +129,41 @@ def test_horizon_of_a_pilot_window_exceeds_its_send_period():
     w = p.Window.from_raw(VALID["window_absolute_30"]["raw"])
     assert w.horizon == pytest.approx(0.3) and w.horizon > p.spec()["timing"][
         "telemetry_period_s"]
+
+
+def _frame(mtype: int, payload: bytes, session: int = 5, seq: int = 9) -> bytes:
+    body = struct.pack("<HBBIIH", p.MAGIC, p.VERSION, mtype, session, seq, len(payload))
+    return body + payload + struct.pack("<I", p.crc32(body + payload))
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from([1, 2, 3, 4, 5, 6, 0x81, 0x82, 0x99]), st.binary(max_size=270))
+def test_python_and_firmware_agree_on_any_well_framed_payload(mtype, payload):
+    """Differential test: the two decoders give the same verdict for arbitrary payloads
+    behind a correct header and CRC (the firmware alone also checks the shape limits)."""
+    data = _frame(mtype, payload)
+    try:
+        p.decode(data)
+        py = "ok"
+    except p.ProtocolError as exc:
+        py = exc.reason
+    fw, _ = decode_with_firmware(data)
+    if mtype >= 0x80:  # robot -> host types are never accepted by the robot
+        assert fw == "unknown_type"
+    elif py == "ok" and fw == "out_of_range":
+        w = p.decode(data).message
+        assert isinstance(w, p.Window)
+        lo, hi = np.array([0.35, 0.35, 0.1524]), np.array([1.99, 1.99, 0.2515])
+        assert np.any((w.shapes < lo - 1e-4) | (w.shapes > hi + 1e-4))
+    else:
+        assert fw == py
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=320))
+def test_random_bytes_raise_only_protocol_errors(data):
+    try:
+        p.decode(data)
+    except p.ProtocolError as exc:
+        assert exc.reason in p.REASONS
+    assert decode_with_firmware(data)[0] in (*p.REASONS, "ok")

@@ -42,6 +42,9 @@ def _libfuzzer_ok(tmp: Path) -> bool:
 def build(tmp_path_factory):
     if not _have("cmake"):
         pytest.skip("cmake not installed (Debian: apt install cmake)")
+    if not any(Path(d, "doctest", "doctest.h").exists() for d in ("/usr/include",
+                                                                   "/usr/local/include")):
+        pytest.skip("doctest not installed (Debian: apt install doctest-dev)")
     bdir = tmp_path_factory.mktemp("fwbuild")
     fuzz = _libfuzzer_ok(bdir)
     cpp_build.host_build(bdir, fuzz=fuzz, source_dir=SRC)

@@ -58,7 +58,7 @@ class BuildOptions:
     @classmethod
     def quick_options(cls, resolution: int = 11) -> BuildOptions:
         return cls(resolution=resolution, quick=True, n_steps_kinematic=64,
-                   n_steps_dynamic=48, n_steps_predict=64, kin_maxiter=10,
+                   n_steps_dynamic=48, n_steps_predict=64, kin_maxiter=15,
                    pacing_maxiter=2, pacing_starts=1, validate=False)
 
 
@@ -124,7 +124,7 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
 
     def run(obj, starts, par):
         return kinematic.optimise(prob, obj, starts[:nstart], par, maxiter=opt.kin_maxiter,
-                                  on_iter=prog.advance)
+                                  on_start=prog.advance)
 
     out: dict[str, dict[str, Any]] = {}
     fwd = run(kinematic.forward_objective(), _starts("forward", K), tied)
@@ -181,7 +181,7 @@ def pacing_stage(robot: Robot, mq: AmoebotModel, base: dict[str, dict[str, Any]]
         else:
             w = weights[name]
         res = dynamic.optimise_pacing(sims[name], w, opt.pacing_order, starts,
-                                      maxiter=opt.pacing_maxiter, on_iter=prog.advance)
+                                      maxiter=opt.pacing_maxiter, on_start=prog.advance)
         base[name]["pacing"] = res.pacing
         base[name]["dynamic"] = {
             "weights": list(w), "objective": "weights . g_per_cycle / T",
@@ -250,12 +250,12 @@ def build_library(robot: Robot, lin: Coefficients | None = None,
     times: dict[str, float] = {}
 
     t0 = time.perf_counter()
-    prog.stage("kinematic", 5 * (1 if opt.quick else 3) * (opt.kin_maxiter + 2))
+    prog.stage("kinematic", 5 * (1 if opt.quick else 3))       # one step per start
     base = kinematic_stage(robot, lin, opt, prog)
     _timed(times, "kinematic", t0)
 
     t0 = time.perf_counter()
-    prog.stage("pacing", 5 * opt.pacing_starts * (opt.pacing_maxiter + 3))
+    prog.stage("pacing", 5 * opt.pacing_starts)
     pacing_stage(robot, model_mq, base, opt, prog)
     _timed(times, "pacing", t0)
 

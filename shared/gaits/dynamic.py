@@ -136,6 +136,7 @@ def optimise_pacing(
     fd_step: float = 1e-3,
     maxiter: int = 25,
     on_iter: Callable[[], None] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> PacingResult:
     """Maximise weights·g_cycle / T over the pacing coefficients (thesis §4.3.3)."""
     w = np.asarray(weights, float)
@@ -145,8 +146,7 @@ def optimise_pacing(
     # Fixed cycle count inside the optimiser: a smooth objective (no adaptive jumps).
     cycles = int(ref["cycles"])
     const_score = float(ref["g_cycle"][0] @ w / ref["period"][0])
-    sign = 1.0 if const_score >= 0 else -1.0
-    norm = max(abs(const_score), 1e-12)
+    norm = max(abs(const_score), 1e-12)   # scale only: the objective keeps its sign
     cache: dict[bytes, tuple[float, np.ndarray]] = {}
 
     def evaluate(c: np.ndarray) -> tuple[float, np.ndarray]:
@@ -154,7 +154,7 @@ def optimise_pacing(
         if key not in cache:
             batch = np.concatenate([c[None], c[None] + fd_step * np.eye(nc)], axis=0)
             out = sim.run(batch, cycles=cycles)
-            s = out["g_cycle"] @ w / out["period"] * sign / norm
+            s = out["g_cycle"] @ w / out["period"] / norm
             cache.clear()
             cache[key] = (float(s[0]), (s[1:] - s[0]) / fd_step)
             if on_iter:
@@ -168,12 +168,14 @@ def optimise_pacing(
             c[1], c[2] = a1, b1
             starts.append(c)
     bounds = [(0.0, 1.5)] + [(-1.0, 1.0)] * (nc - 1)
-    best_c, best_s, nit = const, 1.0, 0
+    best_c, best_s, nit = const, const_score / norm, 0
     for c0 in starts:
         res = minimize(lambda c: -evaluate(c)[0], c0, jac=lambda c: -evaluate(c)[1],
                        method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter})
         s = evaluate(res.x)[0]
         nit += int(res.nit)
+        if on_start:
+            on_start()
         if s > best_s:
             best_c, best_s = res.x.copy(), s
     final = sim.run(best_c[None])

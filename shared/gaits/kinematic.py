@@ -77,6 +77,7 @@ class Objective:
     name: str
     weights: tuple[float, float, float]
     equalities: list[tuple[int, float]] = field(default_factory=list)  # (component, target)
+    inequalities: list[tuple[int, float]] = field(default_factory=list)  # (component, lower)
 
 
 def forward_objective() -> Objective:
@@ -95,7 +96,9 @@ def turn_objective() -> Objective:
 
 
 def steer_objective(gx_full: float, gth_full: float) -> Objective:
-    return Objective("steer", (1.0 / gx_full, 0.0, 1.0 / gth_full))      # (4.61)
+    # (4.61); both components must keep their sign (forward AND counter-clockwise).
+    return Objective("steer", (1.0 / gx_full, 0.0, 1.0 / gth_full), [],
+                     [(0, 0.0), (2, 0.0)])
 
 
 @dataclass
@@ -130,6 +133,22 @@ def tied_parametrisation(m: int, order: int, groups: list[list[int]]) -> Paramet
     return Parametrisation(E, m, order)
 
 
+def fit_in_box(coeffs: np.ndarray, n: int = 4096, margin: float = 1e-5
+               ) -> tuple[np.ndarray, float]:
+    """(coeffs, factor): the curve scaled about r̂ = 1/2 so it lies in [0, 1] (factor ≤ 1).
+
+    Sampled at n phases and kept `margin` inside, which covers the peaks between samples.
+    """
+    dense = fourier.evaluate(coeffs, 2 * np.pi * np.arange(n) / n)
+    dev = np.abs(dense - 0.5).max()
+    if dev <= 0.5 - margin:
+        return coeffs, 1.0
+    f = (0.5 - margin) / dev
+    out = np.array(coeffs, float) * f
+    out[..., 0] += 0.5 * (1 - f)
+    return out, float(f)
+
+
 @dataclass
 class KinematicResult:
     coeffs: np.ndarray
@@ -147,10 +166,12 @@ def optimise(
     objective: Objective,
     starts: list[np.ndarray],
     param: Parametrisation,
-    n_check: int = 96,
+    n_check: int = 256,
+    ks_rho: float = 800.0,
     fd_step: float = 1e-6,
     maxiter: int = 60,
     on_iter: Callable[[], None] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> KinematicResult:
     """Maximise the objective from each start (coeffs arrays); the best feasible wins."""
     m, order = param.m, param.order
@@ -183,30 +204,78 @@ def optimise(
     def jac(p):
         return -evaluate(p)[1] / scale[0]
 
+    # Shape limits: r̂ in [0, 1] at n_check phases, aggregated per coordinate and side by
+    # a Kreisselmeier-Steinhauser soft minimum (never above the true minimum), so SLSQP
+    # sees 2m smooth constraints instead of 2 m n_check.
+    Lc = L.reshape(n_check, m, -1)
+
+    def _ks(p, sign):
+        x = np.einsum("nmP,P->nm", Lc, p)
+        y = x if sign > 0 else 1.0 - x
+        y0 = y.min(axis=0)
+        e = np.exp(-ks_rho * (y - y0))
+        val = y0 - np.log(e.sum(axis=0)) / ks_rho
+        wts = e / e.sum(axis=0)
+        grad = sign * np.einsum("nm,nmP->mP", wts, Lc)
+        return val, grad
+
     cons = [
-        {"type": "ineq", "fun": lambda p: L @ p, "jac": lambda p: L},
-        {"type": "ineq", "fun": lambda p: 1.0 - L @ p, "jac": lambda p: -L},
+        {"type": "ineq", "fun": lambda p: _ks(p, 1)[0], "jac": lambda p: _ks(p, 1)[1]},
+        {"type": "ineq", "fun": lambda p: _ks(p, -1)[0], "jac": lambda p: _ks(p, -1)[1]},
     ]
     for comp, target in objective.equalities:
         gs = max(abs(target), 1e-3)
         cons.append({"type": "eq",
                      "fun": lambda p, c=comp, t=target, s=gs: (evaluate(p)[2][c] - t) / s,
                      "jac": lambda p, c=comp, s=gs: evaluate(p)[3][:, c] / s})
+    for comp, lower in objective.inequalities:
+        cons.append({"type": "ineq", "fun": lambda p, c=comp, lo=lower: evaluate(p)[2][c] - lo,
+                     "jac": lambda p, c=comp: evaluate(p)[3][:, c]})
+
+    def satisfies(g: np.ndarray) -> bool:
+        """Equalities within 1 % of the target (or 0.1 mm / 0.1 mrad), inequalities hold."""
+        ok = True
+        for comp, target in objective.equalities:
+            ok &= bool(abs(g[comp] - target) <= 0.01 * abs(target) + 1e-4)
+        for comp, lower in objective.inequalities:
+            ok &= bool(g[comp] >= lower - 1e-9)
+        return ok
+
+    def admissible(p: np.ndarray, g: np.ndarray) -> bool:
+        x = L @ p
+        return bool(x.min() >= 0.0 and x.max() <= 1.0) and satisfies(g)
+
     best: KinematicResult | None = None
     for i, c0 in enumerate(starts):
         p0 = param.params(c0)
         scale[0] = max(abs(evaluate(p0)[0]), 1e-9)
-        res = minimize(fun, p0, jac=jac, method="SLSQP", constraints=cons,
+        seen: list = [None, -np.inf]            # best admissible iterate of this start
+
+        def watch(p, seen=seen):
+            eta, _, g, _ = evaluate(p)
+            if eta > seen[1] and admissible(p, g):
+                seen[0], seen[1] = p.copy(), eta
+
+        watch(p0)
+        res = minimize(fun, p0, jac=jac, method="SLSQP", constraints=cons, callback=watch,
                        options={"maxiter": maxiter, "ftol": 1e-7})
-        p = res.x
-        coeffs = param.coeffs(p)
-        g, D = prob.displacement_and_cost(coeffs)
-        box = L @ p
-        ok = bool(np.all(box >= -1e-6) and np.all(box <= 1 + 1e-6))
-        for comp, target in objective.equalities:
-            ok &= abs(g[comp] - target) <= 1e-3 * max(abs(target), 1e-3) + 1e-5
-        eta = float(g @ w / D)
-        cand = KinematicResult(coeffs, g, float(D), eta, ok, str(res.message), int(res.nit), i)
+        watch(res.x)
+        # Candidates: the best admissible iterate, and the last iterate shrunk about the
+        # centre of r̂ just enough to fit the limits (an unconverged SLSQP run ends
+        # slightly outside them). Admissible ones win, then the better efficiency.
+        options = [param.coeffs(seen[0])] if seen[0] is not None else []
+        options.append(fit_in_box(param.coeffs(res.x))[0])
+        cand = None
+        for coeffs in options:
+            coeffs = fit_in_box(coeffs)[0]          # exact limits between check points too
+            g, D = prob.displacement_and_cost(coeffs)
+            ok = satisfies(g)
+            eta = float(g @ w / D)
+            c = KinematicResult(coeffs, g, float(D), eta, ok, str(res.message), int(res.nit), i)
+            if cand is None or (c.success, c.efficiency) > (cand.success, cand.efficiency):
+                cand = c
+        if on_start:
+            on_start()
         if best is None or (cand.success, cand.efficiency) > (best.success, best.efficiency):
             best = cand
     assert best is not None

@@ -4,7 +4,7 @@ The AmoeBot's linear drag matrix is separable: the left fin depends only on (a_L
 right fin only on (a_R, D), the floats on nothing (hydro.py: D = Σ_i J_iᵀ d_L,i J_i over
 each part's elements). So we sample each fin's 6x6 matrix from the real model
 (``AmoebotModel(parts=("left_fin",))`` etc.) on an (a, D) grid once and interpolate it
-with bicubic splines; the motility map A = -D_gg⁻¹ D_gr and the drag metric
+by bicubic convolution; the motility map A = -D_gg⁻¹ D_gr and the drag metric
 G = [A; I]ᵀ D [A; I] (PHYSICS.md §6) then cost a few vectorised 3x3 solves instead of the
 element pullback. tests/gaits check it against the model directly; the build re-evaluates
 every optimised gait with the model itself.
@@ -15,49 +15,72 @@ Units: shapes (rad, rad, m); D entries in N s/m, N s, N s m (SI pullback units).
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import RectBivariateSpline
 
 from amoebot.shared.hydro import AmoebotModel
 from amoebot.shared.robot import Coefficients, Robot
 
 
-class LinearDragSurrogate:
-    """Interpolated linear drag matrix D(r), motility map A(r) and metric G(r)."""
+def _catmull_rom(t: np.ndarray) -> np.ndarray:
+    """Cubic-convolution weights (Keys, a = -1/2) of the 4 nodes around t in [0, 1): (N, 4)."""
+    t2, t3 = t * t, t * t * t
+    return 0.5 * np.stack([-t3 + 2 * t2 - t, 3 * t3 - 5 * t2 + 2, -3 * t3 + 4 * t2 + t,
+                           t3 - t2], axis=-1)
 
-    def __init__(self, robot: Robot, coeffs: Coefficients | None = None, n: int = 41) -> None:
+
+class LinearDragSurrogate:
+    """Interpolated linear drag matrix D(r), motility map A(r) and metric G(r).
+
+    Each fin's upper-triangle entries are sampled on an n x n grid over (a, D) and
+    interpolated by C¹ bicubic convolution, all entries in one vectorised gather.
+    """
+
+    def __init__(self, robot: Robot, coeffs: Coefficients | None = None, n: int = 61) -> None:
         coeffs = coeffs if coeffs is not None else robot.coeffs("linear")
         self.r_min, self.r_max = robot.r_min.copy(), robot.r_max.copy()
+        self.n = int(n)
         a = np.linspace(robot.r_min[0], robot.r_max[0], n)
         D = np.linspace(robot.r_min[2], robot.r_max[2], n)
         A, DD = np.meshgrid(a, D, indexing="ij")
         mid = 0.5 * (robot.r_min[1] + robot.r_max[1])
-        self._splines: list[list[tuple[int, int, RectBivariateSpline]]] = []
+        iu, ju = np.triu_indices(6)
+        self._iu, self._ju = iu, ju
+        self._tables = []
         for col, part in ((0, "left_fin"), (1, "right_fin")):
             r = np.stack([A, A, DD], axis=-1)
             r[..., 1 - col] = mid  # the other servo does not affect this fin
             Dm = AmoebotModel(robot, coeffs, parts=(part,)).linear_drag_matrix(r)
-            entries = []
-            for i in range(6):
-                for j in range(i, 6):  # D is symmetric: interpolate the upper triangle
-                    vals = Dm[..., i, j]
-                    if np.max(np.abs(vals)) > 0:
-                        entries.append((i, j, RectBivariateSpline(a, D, vals, kx=3, ky=3)))
-            self._splines.append(entries)
+            V = Dm[..., iu, ju]                                      # (n, n, 21)
+            # one node of linear extrapolation on each side for the 4-point stencil
+            V = np.concatenate([2 * V[:1] - V[1:2], V, 2 * V[-1:] - V[-2:-1]], axis=0)
+            V = np.concatenate([2 * V[:, :1] - V[:, 1:2], V, 2 * V[:, -1:] - V[:, -2:-1]],
+                               axis=1)
+            self._tables.append(V)
         zero = np.zeros((1, 3)) + 0.5 * (robot.r_min + robot.r_max)
         self._floats = AmoebotModel(robot, coeffs, parts=("floats",)).linear_drag_matrix(zero)[0]
+
+    def _interp(self, V: np.ndarray, a: np.ndarray, D: np.ndarray) -> np.ndarray:
+        n = self.n
+        u = (a - self.r_min[0]) / (self.r_max[0] - self.r_min[0]) * (n - 1)
+        w = (D - self.r_min[2]) / (self.r_max[2] - self.r_min[2]) * (n - 1)
+        iu = np.clip(np.floor(u).astype(np.int64), 0, n - 2)
+        iw = np.clip(np.floor(w).astype(np.int64), 0, n - 2)
+        wu, ww = _catmull_rom(u - iu), _catmull_rom(w - iw)
+        # padded index of node i-1 is i, so the stencil i-1..i+2 is iu + 0..3
+        k = np.arange(4)
+        block = V[(iu[:, None] + k)[:, :, None], (iw[:, None] + k)[:, None, :]]   # (N,4,4,21)
+        wgt = (wu[:, :, None] * ww[:, None, :]).reshape(-1, 1, 16)
+        return (wgt @ block.reshape(-1, 16, block.shape[-1]))[:, 0]
 
     def linear_drag_matrix(self, r: np.ndarray) -> np.ndarray:
         r = np.clip(np.asarray(r, float), self.r_min, self.r_max)
         lead = r.shape[:-1]
         flat = r.reshape(-1, 3)
-        out = np.broadcast_to(self._floats, (flat.shape[0], 6, 6)).copy()
-        for col, entries in enumerate(self._splines):
-            for i, j, sp in entries:
-                val = sp.ev(flat[:, col], flat[:, 2])
-                out[:, i, j] += val
-                if i != j:
-                    out[:, j, i] += val
-        return out.reshape(*lead, 6, 6)
+        upper = sum(self._interp(V, flat[:, col], flat[:, 2])
+                    for col, V in enumerate(self._tables))
+        out = np.empty((flat.shape[0], 6, 6))
+        out[:, self._iu, self._ju] = upper
+        out[:, self._ju, self._iu] = upper
+        return (out + self._floats).reshape(*lead, 6, 6)
 
     def motility_and_metric(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(A (..., 3, 3), G (..., 3, 3)) at shapes r (..., 3)."""

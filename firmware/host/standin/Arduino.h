@@ -17,6 +17,8 @@ int analogRead(uint32_t pin);
 unsigned long millis(void);
 unsigned long micros(void);
 void delay(unsigned long ms);
+void noInterrupts(void);
+void interrupts(void);
 
 class Print {
  public:

@@ -30,12 +30,14 @@ void status_task(void*) {
 }  // namespace
 
 uint64_t now_us() {
-  taskENTER_CRITICAL();
+  // Plain interrupt masking, not taskENTER_CRITICAL: this also runs before the scheduler
+  // starts, when FreeRTOS' critical-nesting count would leave interrupts off for good.
+  noInterrupts();
   const uint32_t m = micros();
   if (m < g_last_micros) ++g_wraps;
   g_last_micros = m;
   const uint64_t t = (uint64_t(g_wraps) << 32) | m;
-  taskEXIT_CRITICAL();
+  interrupts();
   return t;
 }
 

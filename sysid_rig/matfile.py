@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 import scipy.io
-from amoebot.shared.errors import FileFormatError
 
+from amoebot.shared.errors import FileFormatError
 from amoebot.sysid_rig.geometry import RigGeometry
 from amoebot.sysid_rig.session import (
     COLUMNS,

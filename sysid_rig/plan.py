@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
 
+from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
 from amoebot.sysid_rig.fit import regressor_chunked, rig_model
 from amoebot.sysid_rig.geometry import BODY_ROWS, RigGeometry
 from amoebot.sysid_rig.primitives import Primitive, check_feasible
@@ -90,7 +90,7 @@ def observability(
     big = max(norms.max(), 1e-300)
     zero = norms < 1e-9 * big
     An = A / np.where(zero, 1.0, norms)
-    U, sv, Vt = np.linalg.svd(An, full_matrices=False)
+    _, sv, Vt = np.linalg.svd(An, full_matrices=False)
     rank = int(np.sum(sv > rank_tol * sv[0])) if sv[0] > 0 else 0
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     ref = (reference.as_array() if reference is not None else np.zeros(6))[idx]

@@ -17,8 +17,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS
 
+from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS
 from amoebot.sysid_rig.fit import FitResult
 from amoebot.sysid_rig.session import Session
 

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from amoebot.shared.coeffs_file import UNITS, read_coefficients, write_coefficients
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.robot import COEFF_NAMES, Coefficients, load_robot

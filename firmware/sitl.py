@@ -139,6 +139,11 @@ def _lib() -> ctypes.CDLL:
     return lib
 
 
+@cache
+def _flag_names(mask: int) -> tuple[str, ...]:
+    return tuple(n for i, n in enumerate(protocol.FLAGS) if mask >> i & 1)
+
+
 def _bytes_arg(data: bytes) -> tuple[ctypes.Array, int]:
     buf = (ctypes.c_uint8 * max(len(data), 1)).from_buffer_copy(bytes(data) or b"\0")
     return buf, len(data)
@@ -165,6 +170,13 @@ class FirmwareCore:
         self._mem = (ctypes.c_uint64 * n)()
         self._p = ctypes.cast(self._mem, ctypes.c_void_p)
         lib.amb_init(self._p, _us(t0))
+        # reused buffers: outputs() runs every control tick in the emulator
+        self._out = _Outputs()
+        self._out_ref = ctypes.byref(self._out)
+        start = _Outputs.target.offset
+        self._shapes = np.frombuffer(self._out, dtype=np.float32, count=9,
+                                     offset=start).reshape(3, 3)
+        self._pkt = (ctypes.c_uint8 * 512)()
 
     @property
     def now(self) -> float:
@@ -191,18 +203,19 @@ class FirmwareCore:
                                 int(right_alive), float(battery_V))
 
     def outputs(self) -> Outputs:
-        o = _Outputs()
-        _lib().amb_outputs(self._p, ctypes.byref(o))
+        o = self._out
+        _lib().amb_outputs(self._p, self._out_ref)
+        shapes = self._shapes.astype(float)  # target, commanded, measured (float32 inside)
         return Outputs(
             torque_on=bool(o.torque_on),
             left_goal_counts=o.left_goal_counts,
             right_goal_counts=o.right_goal_counts,
             actuator_command=o.actuator_command,
             actuator_pulse_us=o.actuator_pulse_us,
-            target=np.array(o.target[:], dtype=float),
-            commanded=np.array(o.commanded[:], dtype=float),
-            measured=np.array(o.measured[:], dtype=float),
-            flags=tuple(n for i, n in enumerate(protocol.FLAGS) if o.flags >> i & 1),
+            target=shapes[0],
+            commanded=shapes[1],
+            measured=shapes[2],
+            flags=_flag_names(o.flags),
             source_seq=o.source_seq,
         )
 
@@ -210,7 +223,7 @@ class FirmwareCore:
         """Drain the packets the firmware wants to send: (port_kind, peer, bytes)."""
         lib = _lib()
         out = []
-        buf = (ctypes.c_uint8 * 512)()
+        buf = self._pkt
         kind, peer = ctypes.c_uint32(), ctypes.c_uint64()
         while True:
             n = lib.amb_pop_outgoing(self._p, ctypes.byref(kind), ctypes.byref(peer), buf, 512)

@@ -42,17 +42,18 @@ class MarkerDetector:
 
     def detect(self, image: np.ndarray, roi: tuple[int, int, int, int] | None = None
                ) -> dict[int, np.ndarray]:
-        """{id: (4, 2) corners TL, TR, BR, BL in full-image pixels}. `roi` = (x, y, w, h)."""
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        """{id: (4, 2) corners TL, TR, BR, BL in full-image pixels}. `roi` = (x, y, w, h).
+        Colour images are cropped before the grey conversion (cheap on 1080p frames)."""
         x0 = y0 = 0
         if roi is not None:
             x0, y0, w, h = roi
-            H, W = gray.shape
+            H, W = image.shape[:2]
             x0, y0 = max(int(x0), 0), max(int(y0), 0)
             x1, y1 = min(int(x0 + w), W), min(int(y0 + h), H)
             if x1 - x0 < 8 or y1 - y0 < 8:
                 return {}
-            gray = gray[y0:y1, x0:x1]
+            image = image[y0:y1, x0:x1]
+        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         corners, ids, _ = self._det.detectMarkers(gray)
         if ids is None or len(ids) == 0:
             return {}
@@ -106,8 +107,16 @@ def refine_corners(gray: np.ndarray, corners: np.ndarray, cells: int) -> np.ndar
     pts = base[:, :, None, :] + nrm[:, None, None, :] * offs[None, None, :, None]
     mx = pts[..., 0].reshape(4 * n_s, -1).astype(np.float32)
     my = pts[..., 1].reshape(4 * n_s, -1).astype(np.float32)
-    g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
-    prof = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    # Only the marker's neighbourhood is converted to float (not a whole 1080p frame).
+    px0 = max(int(np.floor(mx.min())) - 2, 0)
+    py0 = max(int(np.floor(my.min())) - 2, 0)
+    px1 = min(int(np.ceil(mx.max())) + 3, gray.shape[1])
+    py1 = min(int(np.ceil(my.max())) + 3, gray.shape[0])
+    if px1 - px0 < 4 or py1 - py0 < 4:
+        return c
+    g = gray[py0:py1, px0:px1].astype(np.float32)
+    prof = cv2.remap(g, mx - px0, my - py0, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
     lo = prof[:, :3].mean(axis=1, keepdims=True)
     hi = prof[:, -3:].mean(axis=1, keepdims=True)
     contrast = (hi - lo).reshape(-1)

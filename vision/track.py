@@ -149,14 +149,13 @@ def track_video(video: str, cal: Calibration, out: str | Path, settings: FilterS
             for i, t, frame in vr.frames(max_frames=max_frames):
                 t1 = time.perf_counter()
                 st.seconds["decode"] += t1 - t_dec
-                gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
                 found: dict[int, np.ndarray] = {}
                 if last is not None and lost < 15:
                     guess = last + vel * (t - last_t)
-                    found = det.detect(gray, _roi(cal, guess, lost))
+                    found = det.detect(frame, _roi(cal, guess, lost))
                     st.roi_hits += bool(found)
                 if not found:
-                    found = det.detect(gray)
+                    found = det.detect(frame)
                     st.full_frame += 1
                 t2 = time.perf_counter()
                 st.seconds["detect"] += t2 - t1

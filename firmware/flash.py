@@ -14,6 +14,7 @@ output. Units: times in seconds, baud in bit/s.
 
 from __future__ import annotations
 
+import errno
 import re
 import shutil
 import subprocess
@@ -108,6 +109,11 @@ def touch_1200(port: str) -> None:
         s.port = port
         s.baudrate = TOUCH_BAUD
         s.open()
+        try:
+            s.dtr = False  # the SAMD core resets on DTR dropping while at 1200 baud
+        except OSError as exc:  # a pty or an adapter without modem lines
+            if exc.errno not in (errno.EINVAL, errno.ENOTTY):
+                raise
         s.close()
     except (serial.SerialException, OSError) as exc:
         raise FlashError(f"1200-baud reset of {port} failed: {exc}") from None

@@ -45,6 +45,10 @@ def fault_options(f):
                      help="Start pose x,y,theta (m, m, rad) in the tank frame."),
         click.option("--truth-out", type=click.Path(dir_okay=False), default=None,
                      help="Write the ground-truth pose/shape CSV (truth log v1)."),
+        click.option("--physics", type=click.Choice(["table", "exact"]), default="table",
+                     show_default=True,
+                     help="Swimming dynamics: tabulated Jacobians (fast) or the model's "
+                          "exact RK4 stepper (about 3x real time)."),
     ]
     for o in reversed(opts):
         f = o(f)
@@ -70,7 +74,17 @@ def _make_emulator(robot, kw: dict, record: bool = False):
     rf = RobotFaults(servo_dead=kw["servo_dead"], servo_dead_at_s=kw["servo_dead_at"],
                      brownout_at_s=kw["brownout_at"], brownout_s=kw["brownout_s"])
     return Emulator(robot, tank, g0, seed=kw["seed"], faults=spec, robot_faults=rf,
-                    truth_out=kw["truth_out"], record=record)
+                    truth_out=kw["truth_out"], record=record, physics=kw["physics"])
+
+
+def _sigterm_as_interrupt() -> None:
+    """`kill PID` stops like Ctrl-C: logs closed, session released, summary printed."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 # ------------------------------------------------------------------------------- sim
@@ -95,6 +109,7 @@ def sim(udp_port, legacy_port, speed, duration, **kw) -> None:
                f"127.0.0.1:{srv.legacy_port}, tank {emu.tank.W:g} x {emu.tank.H:g} m, "
                f"{'as fast as possible' if speed <= 0 else f'{speed:g}x real time'}"
                + (f", truth log {kw['truth_out']}" if kw["truth_out"] else ""), err=True)
+    _sigterm_as_interrupt()
     try:
         srv.run(duration)
     except KeyboardInterrupt:
@@ -180,6 +195,7 @@ def pilot(use_sim, robot_addr, gaits_path, log_path, input_kind, script_path, du
     if isinstance(source, ScriptSource) and duration is None:
         duration = source.end_s + 1.0
     keys = TerminalKeys()
+    _sigterm_as_interrupt()
     headless = headless or not (sys.stdout.isatty() and keys.ok)
     try:
         if headless:

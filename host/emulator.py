@@ -26,7 +26,7 @@ import numpy as np
 
 from amoebot.host.faults import FaultSpec, VirtualNetwork
 from amoebot.host.plant import ActuatorPlant, Battery
-from amoebot.host.swimmer import FreeSwimmer, JacobianTable
+from amoebot.host.swimmer import ExactSwimmer, FreeSwimmer, JacobianTable
 from amoebot.host.tank import Tank
 from amoebot.shared import protocol as proto
 from amoebot.shared.errors import AmoebotError
@@ -85,7 +85,8 @@ class Emulator:
                  g0: np.ndarray | None = None, *, seed: int = 0,
                  faults: FaultSpec | None = None, robot_faults: RobotFaults | None = None,
                  truth_out: str | None = None, coeffs_model: str = "mass_quadratic",
-                 record: bool = False, table: JacobianTable | None = None) -> None:
+                 record: bool = False, table: JacobianTable | None = None,
+                 physics: str = "table") -> None:
         timing = proto.spec()["timing"]
         self.dt = float(timing["control_period_s"])
         self.robot = robot
@@ -104,7 +105,12 @@ class Emulator:
         self.battery = Battery()
         model = table.model if table is not None else AmoebotModel(robot,
                                                                     robot.coeffs(coeffs_model))
-        self.swimmer = FreeSwimmer(model, g0, table)
+        if physics == "table":
+            self.swimmer = FreeSwimmer(model, g0, table)
+        elif physics == "exact":
+            self.swimmer = ExactSwimmer(model, g0)
+        else:
+            raise EmulatorError(f"--physics must be table or exact, got {physics!r}")
         self.contact = False
         self.contacts = 0
         self.nets: dict[int, VirtualNetwork] = {}

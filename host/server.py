@@ -60,7 +60,7 @@ def bind_legacy_tcp(port: int, say: Callable[[str], None]) -> socket.socket:
         s.listen(1)
         s.setblocking(False)
         got = s.getsockname()[1]
-        if got != port:
+        if got != port and port != 0:
             say(f"legacy TCP protocol on {LOOPBACK}:{got} instead of {port} "
                 f"(point the MATLAB AmoebotProtocol at that port)")
         return s

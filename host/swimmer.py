@@ -162,3 +162,43 @@ class FreeSwimmer:
 
     def world_velocity(self) -> np.ndarray:
         return rot(self.g[2]) @ self.xi[:2]
+
+
+class ExactSwimmer:
+    """The same interface on `amoebot.shared.dynamics.FreeSwimmer` (RK4 with the model's
+    exact geometry every step; ~2.7 ms per 10 ms step, so about 3x real time). For checks
+    and slow, faithful runs (`--physics exact`)."""
+
+    def __init__(self, model: AmoebotModel, g0: np.ndarray) -> None:
+        from amoebot.shared.dynamics import FreeSwimmer as ModelSwimmer
+
+        self.model = model
+        self._fs = ModelSwimmer(model, tuple(np.asarray(g0, dtype=float)))
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
+        self.xi = np.zeros(3)
+
+    @property
+    def g(self) -> np.ndarray:
+        return self._fs.g
+
+    @g.setter
+    def g(self, value: np.ndarray) -> None:
+        self._fs.g = np.array(value, dtype=float)
+
+    def step(self, dt: float, r: np.ndarray, rdot: np.ndarray) -> np.ndarray:
+        r, rdot = np.asarray(r, dtype=float), np.asarray(rdot, dtype=float)
+        r0, rd0 = self._last if self._last is not None else (r, rdot)
+        self._fs.step(dt, r0, rd0, r, rdot)
+        self._last = (r.copy(), rdot.copy())
+        self.xi = np.array(self._fs.xi, dtype=float)
+        return self.xi
+
+    def world_velocity(self) -> np.ndarray:
+        return rot(self.g[2]) @ self.xi[:2]
+
+    def apply_world_velocity(self, v_world: np.ndarray, r: np.ndarray, rdot: np.ndarray
+                             ) -> None:
+        new = self.xi.copy()
+        new[:2] = rot(self.g[2]).T @ np.asarray(v_world, dtype=float)
+        self._fs.set_body_velocity(new, r, rdot)
+        self.xi = new

@@ -271,3 +271,24 @@ def test_legacy_port_falls_back_with_a_message():
         s.close()
     finally:
         busy.close()
+
+
+def test_exact_physics_option_agrees_with_the_fast_one(robot, lib):
+    poses = {}
+    for physics in ("table", "exact"):
+        emu = Emulator(robot, (3.0, 2.0), physics=physics)
+        sim = LockstepSim(emu)
+        kb = KeyboardSource()
+        kb.key("d")
+        PilotLoop(sim.link(), lib, robot, kb, None, sim.clock).run(until=6.0)
+        poses[physics] = emu.pose
+    assert np.hypot(*(poses["table"][:2] - poses["exact"][:2])) < 5e-3
+    assert abs(poses["table"][2] - poses["exact"][2]) < 0.01
+    assert abs(poses["exact"][2]) > 0.05
+
+
+def test_bad_physics_option(robot):
+    from amoebot.host.emulator import EmulatorError
+
+    with pytest.raises(EmulatorError, match="physics"):
+        Emulator(robot, (3.0, 2.0), physics="magic")

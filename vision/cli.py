@@ -89,13 +89,19 @@ def markers(out_dir: str, tank: str, dictionary: str, corner_size: float, robot_
 @click.option("--codec", default="HFYU", show_default=True,
               help="FourCC: HFYU or FFV1 (lossless), MJPG (lossy).")
 @click.option("--seed", default=0, show_default=True)
+@click.option("--charuco-out", type=click.Path(dir_okay=False),
+              help="Also render a ChArUco board clip through the same lens (for testing "
+                   "`vision calibrate --charuco`).")
+@click.option("--board", default="7,5,0.1,0.075", show_default=True,
+              help="ChArUco board for --charuco-out: SQUARES_X,SQUARES_Y,SQUARE_M,MARKER_M.")
 @click.option("--start", "t_start", type=float, help="First frame at this truth time (s).")
 @click.option("--end", "t_end", type=float, help="Last frame at or before this time (s).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def render(truth_path: str, out: str, markers_path: str | None, fps: float, size: str,
            camera_height: float, distortion: str, noise: float, lighting: float,
            exposure: float, dropout: float, occlusion: tuple[str, ...], codec: str, seed: int,
-           t_start: float | None, t_end: float | None, quiet: bool) -> None:
+           charuco_out: str | None, board: str, t_start: float | None, t_end: float | None,
+           quiet: bool) -> None:
     """Synthetic overhead video of the robot from a ground-truth pose log."""
     from amoebot.shared.clikit import robot_from_context
     from amoebot.shared.truth_log import read_truth
@@ -125,6 +131,17 @@ def render(truth_path: str, out: str, markers_path: str | None, fps: float, size
     meta = render_video(truth, out, robot_from_context(), layout, opts, progress=not quiet)
     click.echo(f"wrote {out} ({meta['frames']} frames, {codec}, {w}x{h} px at {fps:g} fps) "
                f"and {out}.render.json")
+    if charuco_out:
+        from amoebot.vision.camera import Camera
+        from amoebot.vision.render import render_charuco_clip
+
+        b = _floats(board, 4, "--board", "count,count,m,m")
+        cam = Camera.over_tank(layout.tank_m, opts.size, opts.camera_height_m, opts.tilt_m,
+                               dist=opts.distortion or None)
+        n = render_charuco_clip(cam, (int(b[0]), int(b[1]), b[2], b[3]), layout.dictionary,
+                                charuco_out, seed=seed)
+        click.echo(f"wrote {charuco_out} ({n} views of a {int(b[0])}x{int(b[1])} ChArUco "
+                   f"board, {layout.dictionary})")
 
 
 @vision.command()

@@ -266,3 +266,44 @@ def render_video(truth: Any, out: str | Path, robot: Robot, layout: TankMarkers,
             "markers": layout.to_json()}
     write_json_atomic(out + ".render.json", meta)
     return meta
+
+
+def render_charuco_clip(cam: Camera, board: tuple[int, int, float, float], dictionary: str,
+                        out: str, n_views: int = 16, seed: int = 0,
+                        codec: str = "HFYU") -> int:
+    """A clip of a ChArUco board (squares_x, squares_y, square_m, marker_m) held at
+    `n_views` poses under the camera (tilted up to ~30 deg, 0.6-1.2 m above the water),
+    seen through the camera's lens distortion: the input of lens calibration."""
+    sx, sy, sq, mk = board
+    cb = cv2.aruco.CharucoBoard((int(sx), int(sy)), float(sq), float(mk),
+                                aruco_dictionary(dictionary))
+    ppm = 2000.0                                   # board image px per m
+    bw, bh = sx * sq, sy * sq
+    board_img = cb.generateImage((int(bw * ppm), int(bh * ppm)), marginSize=0)
+    maps = distortion_maps(cam.K, cam.dist, cam.size) if cam.has_distortion else None
+    rng = np.random.default_rng(seed)
+    writer = open_writer(out, codec, 5.0, cam.size)
+    below = cam.C - np.array([0.0, 0.0, cam.C[2]])
+    try:
+        for _ in range(n_views):
+            ax, ay = rng.uniform(-0.5, 0.5, 2)
+            Rx = cv2.Rodrigues(np.array([ax, 0.0, 0.0]))[0]
+            Ry = cv2.Rodrigues(np.array([0.0, ay, 0.0]))[0]
+            Rz = cv2.Rodrigues(np.array([0.0, 0.0, rng.uniform(-0.4, 0.4)]))[0]
+            Rb = Rz @ Ry @ Rx
+            zc = rng.uniform(0.6, 1.2)
+            spread = 0.5 * (cam.C[2] - zc) / cam.C[2]
+            Pc = below + np.array([*rng.uniform(-spread, spread, 2), zc])
+            # board pixel (u, v) -> board m (u, -v) / ppm -> world -> ideal image
+            origin = Pc - Rb[:, 0] * bw / 2 + Rb[:, 1] * bh / 2
+            A = np.column_stack([Rb[:, 0] / ppm, -Rb[:, 1] / ppm, origin - cam.C])
+            Hb = cam.K @ cam.R @ A
+            img = cv2.warpPerspective(board_img, Hb, cam.size, flags=cv2.INTER_AREA,
+                                      borderMode=cv2.BORDER_CONSTANT, borderValue=90)
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+            if maps is not None:
+                img = cv2.remap(img, maps[0], maps[1], cv2.INTER_LINEAR)
+            writer.write(img)
+    finally:
+        writer.release()
+    return n_views

@@ -155,3 +155,33 @@ def test_calibration_file_errors(tmp_path):
         load_calibration(p)
     with pytest.raises(FileFormatError, match="cannot read"):
         load_calibration(tmp_path / "missing.json")
+
+
+def test_lens_calibration_from_charuco_fixes_distortion(clip, tmp_path):
+    """A barrel-distorted camera: with a ChArUco clip the track meets the bounds; the
+    pinhole-only calibration is measurably worse."""
+    from amoebot.vision.track import track_video
+    from amoebot.vision.track_file import read_track
+
+    r = CliRunner()
+    video, board = str(tmp_path / "dist.avi"), str(tmp_path / "board.avi")
+    res = r.invoke(cli, ["vision", "render", "--truth", clip.run.truth_path, "--out", video,
+                         "--tank-markers", clip.markers, "--start", "2.2", "--end", "3.7",
+                         "--fps", "10", "--distortion", "-0.15,0.03,0,0,0", "--quiet",
+                         "--charuco-out", board])
+    assert res.exit_code == 0, res.output
+    errs = {}
+    for name, extra in (("lens", ["--charuco", board, "--board", "7,5,0.1,0.075"]),
+                        ("pinhole", [])):
+        out = tmp_path / f"{name}.json"
+        res = r.invoke(cli, ["vision", "calibrate", video, "--tank-markers", clip.markers,
+                             "--out", str(out), *extra])
+        assert res.exit_code == 0, res.output
+        track_video(video, load_calibration(out), tmp_path / f"{name}.csv", progress=False)
+        tr = read_track(tmp_path / f"{name}.csv")
+        gt = clip.truth_at(tr["t"] + 2.2 - clip.t_first)
+        errs[name] = np.sqrt(np.mean((tr["x"] - gt[:, 0]) ** 2 + (tr["y"] - gt[:, 1]) ** 2))
+    cal = load_calibration(tmp_path / "lens.json")
+    assert cal.meta["lens"] == "charuco" and cal.meta["lens_rms_px"] < 0.5
+    assert errs["lens"] < 0.005
+    assert errs["pinhole"] > 2 * errs["lens"]

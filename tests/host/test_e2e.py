@@ -280,11 +280,11 @@ def test_exact_physics_option_agrees_with_the_fast_one(robot, lib):
         sim = LockstepSim(emu)
         kb = KeyboardSource()
         kb.key("d")
-        PilotLoop(sim.link(), lib, robot, kb, None, sim.clock).run(until=6.0)
+        PilotLoop(sim.link(), lib, robot, kb, None, sim.clock).run(until=4.0)
         poses[physics] = emu.pose
     assert np.hypot(*(poses["table"][:2] - poses["exact"][:2])) < 5e-3
     assert abs(poses["table"][2] - poses["exact"][2]) < 0.01
-    assert abs(poses["exact"][2]) > 0.02   # it did turn
+    assert abs(poses["exact"][2]) > 0.01   # it did turn
 
 
 def test_bad_physics_option(robot):

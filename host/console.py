@@ -115,6 +115,8 @@ class ConsoleView:
     robot: str
     sim_pose: np.ndarray | None = None
     link_lost_s: float = 0.5
+    lateness_ms: float = 0.0           # last tick's lateness against its deadline
+    skipped: int = 0                   # ticks skipped so far (loop more than a period late)
 
     @property
     def link_lost(self) -> bool:
@@ -192,10 +194,14 @@ def render(view: ConsoleView) -> Group:
         link.append(f" telemetry {1000 * view.telemetry_age_s:.0f} ms ago\n")
     rtt = "—" if view.rtt_s is None else f"{1000 * view.rtt_s:.0f} ms"
     link.append(f"loss up {100 * view.uplink_loss:.0f} %  down {100 * view.downlink_loss:.0f} %"
-                f"  RTT {rtt}  window #{view.window_seq}  compute {view.compute_ms:.2f} ms\n")
+                f"  RTT {rtt}  window #{view.window_seq}  compute {view.compute_ms:.2f} ms"
+                f"  late {view.lateness_ms:.1f} ms  skipped {view.skipped}\n")
     bat = "—" if view.battery_V is None else f"{view.battery_V:.2f} V"
     link.append(f"battery {bat}   ")
     shown = [f for f in view.flags if f not in ("torque_on", "session")]
+    if view.session in ("refused_busy", "taken_over"):
+        link.append(f" {view.session.upper().replace('_', ' ')} ", style="bold white on red")
+        link.append(" another pilot has the robot (--take-over to take it)\n")
     if "failsafe" in view.flags:
         link.append(" FAILSAFE ", style="bold white on red")
         link.append(" ")

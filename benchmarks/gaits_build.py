@@ -26,9 +26,11 @@ def main() -> None:
     total = time.perf_counter() - t0
     print(f"gaits build ({'quick' if quick else 'full'}, resolution {opt.resolution}, "
           f"{os.cpu_count()} CPUs, load average {load0:.1f} -> {os.getloadavg()[0]:.1f})")
+    cpu = lib.meta["build"]["stage_cpu_seconds"]
+    print(f"  {'stage':<10} {'wall s':>8} {'cpu s':>8}")
     for stage, secs in lib.meta["build"]["stage_seconds"].items():
-        print(f"  {stage:<10} {secs:8.1f} s")
-    print(f"  {'total':<10} {total:8.1f} s   (goal < 120 s for the full build)")
+        print(f"  {stage:<10} {secs:8.1f} {cpu[stage]:8.1f}")
+    print(f"  {'total':<10} {total:8.1f} {sum(cpu.values()):8.1f}   (goal < 120 s, full build)")
 
 
 if __name__ == "__main__":

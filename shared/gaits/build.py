@@ -48,8 +48,8 @@ class BuildOptions:
     pacing_order: int = 4
     quick: bool = False
     n_steps_kinematic: int = 64     # optimiser; results re-checked for convergence
-    n_steps_dynamic: int = 64       # optimiser; predictions use n_steps_predict
-    n_steps_predict: int = 128
+    n_steps_dynamic: int = 48       # optimiser; predictions use n_steps_predict
+    n_steps_predict: int = 96
     kin_maxiter: int = 50
     pacing_maxiter: int = 10
     pacing_starts: int = 2
@@ -104,8 +104,10 @@ def _shrunk(c: np.ndarray, f: float) -> np.ndarray:
     return out
 
 
-def _timed(times: dict[str, float], name: str, t0: float) -> None:
+def _timed(times: dict[str, float], name: str, t0: float, cpu: dict[str, float],
+           c0: float) -> None:
     times[name] = round(time.perf_counter() - t0, 3)
+    cpu[name] = round(time.process_time() - c0, 3)   # this process only (shared machines)
 
 
 def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Progress
@@ -248,28 +250,29 @@ def build_library(robot: Robot, lin: Coefficients | None = None,
     mqc = mq or robot.coeffs("mass_quadratic")
     model_mq = AmoebotModel(robot, mqc)
     times: dict[str, float] = {}
+    cpu: dict[str, float] = {}
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     prog.stage("kinematic", 5 * (1 if opt.quick else 3))       # one step per start
     base = kinematic_stage(robot, lin, opt, prog)
-    _timed(times, "kinematic", t0)
+    _timed(times, "kinematic", t0, cpu, c0)
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     prog.stage("pacing", 5 * opt.pacing_starts)
     pacing_stage(robot, model_mq, base, opt, prog)
-    _timed(times, "pacing", t0)
+    _timed(times, "pacing", t0, cpu, c0)
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     prog.stage("predict", 12)
     recs = assemble.derive_gaits(base)
     predict_stage(robot, model_mq, recs, base, opt, prog)
-    _timed(times, "predict", t0)
+    _timed(times, "predict", t0, cpu, c0)
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     prog.stage("fields", 12)
     gaits = {n: assemble.make_gait(n, recs[n], robot) for n in joystick.GAIT_NAMES}
     fields = assemble.fields_for(gaits, robot, opt.resolution, lambda _n: prog.advance())
-    _timed(times, "fields", t0)
+    _timed(times, "fields", t0, cpu, c0)
 
     sources = coeff_sources or {}
     coeff_meta = {
@@ -284,6 +287,7 @@ def build_library(robot: Robot, lin: Coefficients | None = None,
              "fourier_order": opt.order, "pacing_order": opt.pacing_order,
              "n_steps_kinematic": opt.n_steps_kinematic,
              "n_steps_dynamic": opt.n_steps_dynamic, "stage_seconds": times,
+             "stage_cpu_seconds": cpu,
              "note": "kinematic: linear-drag model (SLSQP); pacing: mass + quadratic drag "
                      "(L-BFGS-B); fields: thesis 4.65-4.70, w = 2"}
     meta = assemble.base_meta(robot, build, coeff_meta, opt.resolution)

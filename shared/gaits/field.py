@@ -118,13 +118,10 @@ class ControlField:
         i0 = np.minimum(u.astype(np.int64), res - 2)
         f = u - i0
         strides = np.array([int(np.prod(res[k + 1:])) for k in range(m)])
-        gflat = g.reshape(-1, m)
-        base = i0 @ strides
-        out = np.zeros((flat.shape[0], m))
-        # 2^m corners of the cell; weights are products of f or (1 - f) per axis.
-        for corner in range(1 << m):
-            bits = np.array([(corner >> k) & 1 for k in range(m)])
-            wgt = np.prod(np.where(bits, f, 1.0 - f), axis=-1)
-            out += wgt[:, None] * gflat[base + bits @ strides]
+        # 2^m cell corners at once: bits (2^m, m), weights are products of f or 1 - f.
+        bits = (np.arange(1 << m)[:, None] >> np.arange(m)) & 1
+        wgt = np.prod(np.where(bits[None], f[:, None, :], 1.0 - f[:, None, :]), axis=-1)
+        idx = (i0 @ strides)[:, None] + bits @ strides
+        out = np.einsum("nc,ncm->nm", wgt, g.reshape(-1, m)[idx])
         out[~finite] = 0.0  # a non-finite shape gets no motion (safe state), never NaN
         return out.reshape(r.shape)

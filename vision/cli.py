@@ -68,6 +68,25 @@ def markers(out_dir: str, tank: str, dictionary: str, corner_size: float, robot_
                "edit x, y (m, marker centres) there)")
 
 
+@vision.command("synth-run")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False))
+@click.option("--cycles", default=3, show_default=True, help="Cycles per gait.")
+@click.option("--period", default=2.0, show_default=True, help="Gait period (s).")
+def synth_run(out_dir: str, cycles: int, period: float) -> None:
+    """A synthetic run without the emulator: the model swims forward, turn_ccw, forward,
+    steer_forward_right; writes truth.csv, pilot.jsonl (with two LED sync flashes) and
+    gaits.amoebot (the shipped library with this period) into OUT."""
+    from amoebot.shared.clikit import robot_from_context
+    from amoebot.vision.synthetic import make_run, write_demo_library
+
+    if cycles < 1 or period <= 0:
+        raise click.BadParameter("--cycles must be >= 1 and --period positive (s)")
+    run = make_run(out_dir, robot_from_context(), cycles_per_gait=cycles, period_s=period)
+    lib = write_demo_library(Path(out_dir) / "gaits.amoebot", period)
+    click.echo(f"wrote {run.truth_path}, {run.log_path} and {lib} "
+               f"(log clock = truth clock + {run.log_lead_s} s)")
+
+
 @vision.command()
 @click.option("--truth", "truth_path", required=True, type=click.Path(dir_okay=False),
               help="Ground-truth pose log (CSV, amoebot truth log v1).")
@@ -201,6 +220,21 @@ def track(video: str, calib_path: str, out: str, max_frames: int | None, quiet: 
                f"({q.count('gated')} gated as outliers, {q.count('predicted')} predicted)")
 
 
+def _calibration_for(track_obj, calib_path: str | None):
+    """--calib, else the calibration the track file names (as written, or beside it)."""
+    from amoebot.shared.errors import FileFormatError
+    from amoebot.vision.calibrate import load_calibration
+
+    if calib_path:
+        return load_calibration(calib_path)
+    named = track_obj.meta.get("calib", "")
+    for cand in (Path(named), Path(track_obj.path).parent / Path(named).name):
+        if named and cand.is_file():
+            return load_calibration(cand)
+    raise FileFormatError(f"{track_obj.path}: names calibration {named!r}, which is not "
+                          "there; give --calib")
+
+
 def _sync_from_options(sync_path: str | None, offset: float | None):
     from amoebot.vision.sync import SyncResult, load_sync
 
@@ -239,7 +273,6 @@ def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str |
     """Find the offset (and drift) from video time to pilot-log time."""
     from amoebot.shared.clikit import robot_from_context
     from amoebot.shared.pilot_log import read_pilot_log
-    from amoebot.vision.calibrate import load_calibration
     from amoebot.vision.sync import SyncError, led_signal, sync_led
     from amoebot.vision.track_file import read_track
 
@@ -250,8 +283,7 @@ def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str |
     if res is None and method in ("auto", "led"):
         region = tuple(int(v) for v in _floats(led_region, 4, "--led-region", "px")) \
             if led_region else None
-        cal = load_calibration(calib_path or tr.meta.get("calib", "")) \
-            if region is None else None
+        cal = _calibration_for(tr, calib_path) if region is None else None
         try:
             t, sig, how = led_signal(video, tr, cal, region)  # type: ignore[arg-type]
             res = sync_led(t, sig, log.sync["t"])
@@ -290,13 +322,12 @@ def overlay(video: str, track_path: str, log_path: str, out: str, calib_path: st
     """The trajectory on the video coloured by the commanded gait, plus a summary PNG."""
     from amoebot.shared.clikit import robot_from_context
     from amoebot.shared.pilot_log import read_pilot_log
-    from amoebot.vision.calibrate import load_calibration
     from amoebot.vision.overlay import summary_plot, write_overlay
     from amoebot.vision.track_file import read_track
 
     tr = read_track(track_path)
     log = read_pilot_log(log_path)
-    cal = load_calibration(calib_path or tr.meta.get("calib", ""))
+    cal = _calibration_for(tr, calib_path)
     res = _sync_from_options(sync_path, offset)
     if res is None:
         res = _xcorr(tr, log, robot_from_context())

@@ -149,14 +149,16 @@ def summary_plot(track: Any, log: Any, sync: Any, tank_m: tuple[float, float], o
                                                   for g in gaits[1:]], linewidths=2.5))
     step = max(len(x) // 25, 1)
     ax.quiver(x[::step], y[::step], np.cos(th[::step]), np.sin(th[::step]), color="0.2",
-              scale=30, width=0.003)
+              scale=30, width=0.003, alpha=0.5)
     ax.plot(x[0], y[0], "o", color="green", label="start")
     ax.plot(x[-1], y[-1], "s", color="red", label="end")
     for g in [g for g in GAIT_ORDER if g in names] + [g for g in names if g not in GAIT_ORDER]:
         ax.plot([], [], color=rgb[g], lw=3, label=g)
     ax.set_aspect("equal")
-    ax.set_xlim(-0.05, tank_m[0] + 0.05)
-    ax.set_ylim(-0.05, tank_m[1] + 0.05)
+    # Zoom on the path (the AmoeBot is slow: a run may cover only centimetres).
+    pad = max(0.05, 0.2 * max(np.ptp(x), np.ptp(y)))
+    ax.set_xlim(max(x.min() - pad, -0.05), min(x.max() + pad, tank_m[0] + 0.05))
+    ax.set_ylim(max(y.min() - pad, -0.05), min(y.max() + pad, tank_m[1] + 0.05))
     ax.set_xlabel("x (m, tank frame)")
     ax.set_ylabel("y (m)")
     dur = track["t"][-1] - track["t"][0]

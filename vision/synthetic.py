@@ -116,3 +116,17 @@ def make_run(out_dir: str | Path, robot: Robot, cycles_per_gait: int = 3,
                 lw.telemetry(d["t_robot"], d["shape"], d["shape"], 11.1, [], {})
     return SyntheticRun(truth_path, log_path, period_s, log_lead_s, sync_truth,
                         [(n, a + log_lead_s, b + log_lead_s) for n, a, b in segs])
+
+
+def write_demo_library(path: str | Path, period_s: float) -> str:
+    """A copy of the shipped gait library whose gaits' periods are `period_s`, so that
+    `vision validate` counts a synthetic run's cycles right (the other predictions are
+    the shipped library's)."""
+    from amoebot.shared.gaits.library import load_library, save_library
+
+    lib = load_library()
+    for g in lib.gaits.values():
+        if not g.is_zero:
+            g.predicted["period_s"] = float(period_s)
+    save_library(path, lib)
+    return str(path)

@@ -100,15 +100,9 @@ def test_cli_sync_led_xcorr_and_manual(clip, tmp_path):
 
 
 def _library_with_period(tmp_path, period):
-    from amoebot.shared.gaits.library import load_library, save_library
+    from amoebot.vision.synthetic import write_demo_library
 
-    lib = load_library()
-    for g in lib.gaits.values():
-        if not g.is_zero:
-            g.predicted["period_s"] = period
-    path = tmp_path / "gaits.amoebot"
-    save_library(path, lib)
-    return str(path)
+    return write_demo_library(tmp_path / "gaits.amoebot", period)
 
 
 def test_validation_agrees_with_truth(clip):

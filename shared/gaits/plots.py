@@ -62,7 +62,7 @@ def plot_gait(lib: GaitLibrary, robot: Robot, name: str, path: Path) -> Path:
         a.set_yticks([])
         a.set_title(f"τ = {ph / np.pi:.1f}π", fontsize=8, color=f"C{k}")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 
@@ -81,7 +81,7 @@ def plot_pacing(lib: GaitLibrary, path: Path) -> Path:
     ax.legend(fontsize=8)
     ax.set_title("Gait pacing (clipped to [0.2, 1])")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 
@@ -130,7 +130,7 @@ def plot_field(lib: GaitLibrary, name: str, path: Path) -> Path:
     ax2.set_title(f"field slice a_R = {aR:.2f} rad (arrows: fraction of actuator limit)",
                   fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 
@@ -154,7 +154,7 @@ def plot_joystick(lib: GaitLibrary, path: Path) -> Path:
     ax.set_ylabel("forward speed")
     ax.set_title("Joystick map: Voronoi cells, dead zone at the centre")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 

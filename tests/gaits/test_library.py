@@ -167,3 +167,24 @@ def test_cli_errors_are_one_clean_line(tmp_path):
     run = CliRunner().invoke(cli, ["gaits", "build", "--coeffs", str(tmp_path / "c.json"),
                                    "--out", str(tmp_path / "x.amoebot")])
     assert run.exit_code == 1 and "c.json" in run.output and "Traceback" not in run.output
+
+
+def test_shipped_fields_respect_limits_and_converge_onto_their_gaits():
+    lib = load_library()
+    rng = np.random.default_rng(11)
+    span = lib.r_max - lib.r_min
+    for name in lib.names:
+        g, f = lib.gait(name), lib.field(name)
+        if g.is_zero:
+            assert np.all(f.evaluate(lib.r_min + 0.5 * span) == 0)
+            continue
+        assert np.all(np.abs(f.grid) <= lib.speed_max * (1 + 1e-6))       # every node
+        if name not in ("forward", "turn_ccw", "steer_forward_right"):
+            continue
+        r = lib.r_min + rng.uniform(0.02, 0.98, (30, 3)) * span
+        dt, T = 0.05, g.predicted["period_s"]
+        for _ in range(int(3 * T / dt)):                               # three periods
+            r = r + dt * f.evaluate(r + 0.5 * dt * f.evaluate(r))
+        dense = g.shape_hat(np.linspace(0, 2 * np.pi, 3000, endpoint=False))
+        d = np.linalg.norm(((r - lib.r_min) / span)[:, None] - dense[None], axis=-1).min(1)
+        assert d.max() < 0.03, (name, d.max())

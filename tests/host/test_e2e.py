@@ -180,7 +180,7 @@ def test_waypoint_mission_completes(robot, table, tmp_path):
                         timeout_s=400, plot_path=str(tmp_path / "m.png"),
                         waypoints=[[1.85, 1.0], [1.5, 1.3]])
     assert res.completed, res.report()
-    assert res.time_s < 300 and np.all(res.closest_m <= M.REACH_M)
+    assert res.time_s < 120 and np.all(res.closest_m <= M.REACH_M)   # ~45 s expected
     assert (tmp_path / "m.png").stat().st_size > 1000
     assert read_truth(tmp_path / "t.csv").n > 100
     assert "COMPLETED" in res.report()
@@ -192,7 +192,7 @@ def test_figure_eight_completes(robot, table, tmp_path):
     res = M.run_mission("figure-eight", emu, robot, None, str(tmp_path / "f.jsonl"),
                         timeout_s=600, waypoints=pts)
     assert res.completed, res.report()
-    assert res.time_s < 500 and len(res.reached_t) == 8
+    assert res.time_s < 400 and len(res.reached_t) == 8   # ~190 s expected
     assert np.all(res.closest_m <= M.REACH_M)
 
 
@@ -200,8 +200,9 @@ def test_mission_under_loss_and_reordering_never_plays_stale(robot, table, tmp_p
     emu = Emulator(robot, (3.0, 2.0), table=table, record=True,
                    faults=FaultSpec(loss=0.2, reorder=0.2, seed=11))
     res = M.run_mission("waypoints", emu, robot, None, str(tmp_path / "m.jsonl"),
-                        timeout_s=400, waypoints=[[1.85, 1.0]])
+                        timeout_s=400, waypoints=[[1.85, 1.0], [1.5, 1.3]])
     assert res.completed, res.report()
+    assert res.time_s < 150      # the same course as without faults (~45 s), slower
     seq = np.array(emu.record.source_seq)
     assert np.all(np.diff(seq[seq > 0]) >= 0)       # a newer window is never replaced by older
     c = emu.core.counters()

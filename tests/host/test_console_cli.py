@@ -145,3 +145,16 @@ def test_console_in_tmux_responds_to_keys(tmp_path):
     assert lg.gait["gait"][:3] == ["forward", "steer_forward_right", "turn_cw"]
     assert lg.sync["t"].size == 1
     assert not lg.truncated
+
+
+def test_mission_cli_exit_codes_and_report(tmp_path):
+    args = ["mission", "waypoints", "--sim", "--log", str(tmp_path / "m.jsonl"),
+            "--truth-out", str(tmp_path / "t.csv")]
+    r = _run([*args, "--timeout", "3"])
+    assert r.exit_code == 2 and "NOT completed" in r.output
+    r = _run([*args, "--scale", "0.2", "--timeout", "300",
+              "--plot", str(tmp_path / "m.png")])
+    assert r.exit_code == 0, r.output
+    assert "COMPLETED" in r.output and "closest" in r.output and "path length" in r.output
+    assert (tmp_path / "m.png").exists() and (tmp_path / "t.csv").exists()
+    assert read_pilot_log(tmp_path / "m.jsonl").gait["gait"]

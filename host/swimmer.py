@@ -52,31 +52,44 @@ class JacobianTable:
         self.M_left = (model.mass_matrix(grid, left) - M0).reshape(n_a * n_D, 36)
         self.M_right = (model.mass_matrix(grid, right) - M0).reshape(n_a * n_D, 36)
         self.M_rest = model.mass_matrix(grid, rest)[0, 0]         # floats + body
-        self.J_left = J[:, :, :n].reshape(n_a * n_D, -1)
-        self.J_right = J[:, :, n:2 * n].reshape(n_a * n_D, -1)
+        N = n_a * n_D
+        # One table of rows [J_fin (flattened) | M_fin (6x6)]: left fins first, then right,
+        # so that both fins are one gather and one weighted sum per step.
+        J_left = J[:, :, :n].reshape(N, -1)
+        J_right = J[:, :, n:2 * n].reshape(N, -1)
+        self.rows = np.ascontiguousarray(np.block([[J_left, self.M_left],
+                                                   [J_right, self.M_right]]))
+        self.nJ = J_left.shape[1]
+        self.N = N
         self.shape_J = (n, 2, 6)
         self._n_D = n_D
+        self._a0, self._da = float(self.a[0]), float(self.a[1] - self.a[0])
+        self._D0, self._dD = float(self.D[0]), float(self.D[1] - self.D[0])
 
-    def _corners(self, a: float, D: float) -> tuple[np.ndarray, np.ndarray]:
-        ua = (a - self.a[0]) / (self.a[1] - self.a[0])
-        ud = (D - self.D[0]) / (self.D[1] - self.D[0])
-        ua = min(max(ua, 0.0), len(self.a) - 1.0)
-        ud = min(max(ud, 0.0), len(self.D) - 1.0)
-        i = min(int(ua), len(self.a) - 2)
-        j = min(int(ud), len(self.D) - 2)
+    def _corners(self, a: float, D: float) -> tuple[list[int], list[float]]:
+        na, nd = len(self.a), self._n_D
+        ua = min(max((a - self._a0) / self._da, 0.0), na - 1.0)
+        ud = min(max((D - self._D0) / self._dD, 0.0), nd - 1.0)
+        i = min(int(ua), na - 2)
+        j = min(int(ud), nd - 2)
         fa, fd = ua - i, ud - j
-        k = i * self._n_D + j
-        idx = np.array([k, k + self._n_D, k + 1, k + self._n_D + 1])
-        w = np.array([(1 - fa) * (1 - fd), fa * (1 - fd), (1 - fa) * fd, fa * fd])
-        return idx, w
+        k = i * nd + j
+        return [k, k + nd, k + 1, k + nd + 1], [(1 - fa) * (1 - fd), fa * (1 - fd),
+                                                (1 - fa) * fd, fa * fd]
 
     def __call__(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J (E, 2, 6), M (6, 6)) at one shape r (3,)."""
-        il, wl = self._corners(r[0], r[2])
-        ir, wr = self._corners(r[1], r[2])
-        J = np.concatenate([(wl @ self.J_left[il]).reshape(self.shape_J),
-                            (wr @ self.J_right[ir]).reshape(self.shape_J), self._floats])
-        M = (wl @ self.M_left[il] + wr @ self.M_right[ir]).reshape(6, 6) + self.M_rest
+        a_l, a_r, D = (float(v) for v in r[:3])
+        il, wl = self._corners(a_l, D)
+        ir, wr = self._corners(a_r, D)
+        W = np.zeros((2, 8))
+        W[0, :4] = wl
+        W[1, 4:] = wr
+        both = W @ self.rows[il + [k + self.N for k in ir]]        # (2, nJ + 36)
+        nJ = self.nJ
+        J = np.concatenate([both[0, :nJ].reshape(self.shape_J),
+                            both[1, :nJ].reshape(self.shape_J), self._floats])
+        M = (both[0, nJ:] + both[1, nJ:]).reshape(6, 6) + self.M_rest
         return J, M
 
 
@@ -129,25 +142,40 @@ class FreeSwimmer:
         return xi, M, J
 
     def step(self, dt: float, r: np.ndarray, rdot: np.ndarray) -> np.ndarray:
-        """Advance dt (s) with the shape r, rdot held over the step. Returns xi."""
+        """Advance dt (s) with the shape r, rdot held over the step. Returns xi.
+
+        Scalar arithmetic for the 3-vectors (numpy's per-call cost dominates at this
+        size); the drag is the model's `drag_force` on the tabulated Jacobians."""
         r = np.asarray(r, dtype=float)
         rdot = np.asarray(rdot, dtype=float)
         J, M = self.table(r)
-        Minv = _inv3(M[:3, :3])
-        b = M[:3, 3:] @ rdot
-        xi = Minv @ (self.body_momentum() - b)
-        f = -self.model.drag_force(r, np.concatenate([xi, rdot]), J)[:3]   # drag on the body
-        R = rot(self.g[2])
-        F = R @ f[:2]
+        m = M[:3].tolist()
+        mi = _inv3(M[:3, :3]).tolist()
+        rd = rdot.tolist()
+        b = [m[k][3] * rd[0] + m[k][4] * rd[1] + m[k][5] * rd[2] for k in range(3)]
+        x, y, th = self.g.tolist()
+        c, s = math.cos(th), math.sin(th)
+
+        def xi_of(Px: float, Py: float, L: float) -> list[float]:
+            # body momentum from the world momenta, then xi = M_gg^-1 (p - M_gr rdot)
+            q = (c * Px + s * Py - b[0], -s * Px + c * Py - b[1], L - (x * Py - y * Px) - b[2])
+            return [mi[k][0] * q[0] + mi[k][1] * q[1] + mi[k][2] * q[2] for k in range(3)]
+
+        Px, Py, L = float(self.P[0]), float(self.P[1]), float(self.L)
+        xi = xi_of(Px, Py, L)
+        f0, f1, f2 = (-self.model.drag_force(r, np.array(xi + rd), J)[:3]).tolist()
+        Fx, Fy = c * f0 - s * f1, s * f0 + c * f1
         # d/dt of world momenta = external forces (torque about the tank origin)
-        self.P = self.P + dt * F
-        self.L = self.L + dt * (f[2] + self.g[0] * F[1] - self.g[1] * F[0])
+        Px, Py = Px + dt * Fx, Py + dt * Fy
+        L = L + dt * (f2 + x * Fy - y * Fx)
         # pose with the velocity at the new momentum (semi-implicit Euler: stable drag)
-        xi = Minv @ (self.body_momentum() - b)
-        self.g[:2] = self.g[:2] + dt * (R @ xi[:2])
-        self.g[2] = self.g[2] + dt * xi[2]
-        self.xi = xi
-        return xi
+        xi = xi_of(Px, Py, L)
+        self.g = np.array([x + dt * (c * xi[0] - s * xi[1]), y + dt * (s * xi[0] + c * xi[1]),
+                           th + dt * xi[2]])
+        self.P = np.array([Px, Py])
+        self.L = L
+        self.xi = np.array(xi)
+        return self.xi
 
     def apply_world_velocity(self, v_world: np.ndarray, r: np.ndarray, rdot: np.ndarray
                              ) -> None:

@@ -90,7 +90,7 @@ class Calibration:
 
 
 def load_calibration(path: str | Path) -> Calibration:
-    from amoebot.vision.markers import load_tank_markers
+    from amoebot.vision.markers import parse_tank_markers
 
     src = str(path)
     try:
@@ -113,14 +113,9 @@ def load_calibration(path: str | Path) -> Calibration:
     if not (np.all(np.isfinite(H)) and np.all(np.isfinite(C)) and C[2] > 0):
         raise FileFormatError(f"{src}: H_image_to_tank / camera_centre_m (m) not finite or "
                               "the camera is not above the water")
-    tmp = Path(src + ".markers.tmp.json")
-    try:
-        tmp.write_text(json.dumps(data["markers"]), encoding="utf-8")
-        layout = load_tank_markers(tmp)
-    except KeyError:
-        raise FileFormatError(f"{src}: missing field 'markers'") from None
-    finally:
-        tmp.unlink(missing_ok=True)
+    if "markers" not in data:
+        raise FileFormatError(f"{src}: missing field 'markers' (the marker layout)")
+    layout = parse_tank_markers(data["markers"], f"{src} (markers)")
     known = {"format", "version", "units", "image_size_px", "H_image_to_tank", "K_px", "dist",
              "camera_centre_m", "markers"}
     meta = {k: v for k, v in data.items() if k not in known}
@@ -218,7 +213,7 @@ def calibrate(source: str, layout: TankMarkers, charuco: str | None = None,
             seen.setdefault(i, []).append(c)
     missing = [c.id for c in layout.corners if c.id not in seen]
     found = [c for c in layout.corners if c.id in seen]
-    if len(found) * 4 < 4 or len(found) < 2:
+    if len(found) < 2:
         raise CalibrationError(
             f"{source}: found corner markers {sorted(seen)} of {layout.corner_ids()} "
             f"({layout.dictionary}); need at least 2 (4 recommended). Check the dictionary "
@@ -262,10 +257,9 @@ def calibrate(source: str, layout: TankMarkers, charuco: str | None = None,
                 "the markers; give --camera-height (m above the water) or a --charuco clip")
         nadir = cv2.perspectiveTransform(K[:2, 2].reshape(1, 1, 2), H).reshape(2)
         C = np.array([nadir[0], nadir[1], camera_height_m])
+        # The focal length stays unknown (K[0,0] = 1): only the principal point is used,
+        # and no lens distortion is applied without a lens calibration.
         method = "height given, nadir at the principal point"
-        K[0, 0] = K[1, 1] = float("nan")
-    if not np.isfinite(K[0, 0]):
-        K[0, 0] = K[1, 1] = 1.0  # focal length unknown; only K's principal point is used
     meta = {"source": str(source), **lens,
             "camera_centre_method": method,
             "points": len(tank_pts), "inliers": int(inl.sum()),

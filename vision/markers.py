@@ -145,6 +145,11 @@ def load_tank_markers(path: str | Path) -> TankMarkers:
         raise FileFormatError(f"{src}: cannot read tank-marker file ({exc.strerror})") from None
     except json.JSONDecodeError as exc:
         raise FileFormatError(f"{src}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    return parse_tank_markers(data, src)
+
+
+def parse_tank_markers(data: Any, src: str) -> TankMarkers:
+    """Validate a layout already read from JSON; `src` names it in error messages."""
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise FileFormatError(f"{src}: not a tank-marker file (format must be {FORMAT!r})")
     if data.get("version") != VERSION:

@@ -138,6 +138,14 @@ def test_cut_link_holds_within_300ms_and_console_shows_it(robot, lib, table):
     assert np.abs(np.diff(shape[t >= first + 0.2], axis=0)).max() < 1e-4   # fins stop
     text = render_text(console_view(loop, robot, None))
     assert "LINK LOST" in text
+    # the link comes back: the pilot claims the robot again and the fins move again
+    for net in emu.nets.values():
+        net.cut = False
+    loop.run(until=12.0)
+    assert loop.link.state == "granted"
+    assert "LINK OK" in render_text(console_view(loop, robot, None))
+    shape = np.array(emu.record.shape)
+    assert np.abs(np.diff(shape[-100:], axis=0)).max() > 1e-3
 
 
 def test_second_pilot_refused_unless_it_takes_over(robot, lib, table):

@@ -37,7 +37,8 @@ def main() -> None:
     s = solve_fin(a, D, C, d)
     h1, h3 = np.hypot(s.L1, d), np.hypot(s.L3, d)
     res = np.abs(h1 * np.cos(a - np.arctan2(d, s.L1)) + h3 * np.cos(s.b - np.arctan2(d, s.L3)) - D)
-    print(f"fin geometry: {n / t:,.0f} solves/s (goal >= 1,000,000), worst D residual {res.max():.1e} m")
+    print(f"fin geometry: {n / t:,.0f} solves/s (goal >= 1,000,000), "
+          f"worst D residual {res.max():.1e} m")
 
     m = AmoebotModel(robot)
     r1 = robot.denormalise([0.4, 0.6, 0.5])
@@ -83,7 +84,8 @@ def main() -> None:
 
         ref = value(1024)
         errs = ", ".join(
-            f"{k}: {np.abs(value(k) - ref).max() / np.abs(ref).max():.1e}" for k in (16, 32, 40, 64, 128)
+            f"{k}: {np.abs(value(k) - ref).max() / np.abs(ref).max():.1e}"
+            for k in (16, 32, 40, 64, 128)
         )
         print(f"{name} relative error by elements per fin/float half: {errs}")
     print(f"default: {robot.fin_elements} per fin, {robot.float_elements} per float half")

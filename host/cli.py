@@ -55,6 +55,12 @@ def fault_options(f):
     return f
 
 
+def _positive(value: float | None, name: str) -> float | None:
+    if value is not None and not value > 0:
+        raise UsageError(f"{name} must be a positive time in s, got {value}")
+    return value
+
+
 def _make_emulator(robot, kw: dict, record: bool = False):
     from amoebot.host.emulator import Emulator, RobotFaults
     from amoebot.host.faults import FaultSpec
@@ -138,9 +144,11 @@ def sim(udp_port, legacy_port, speed, duration, **kw) -> None:
 @click.option("--duration", type=float, default=None, help="Stop after this time (s).")
 @click.option("--take-over", is_flag=True, help="Take the robot over from another pilot.")
 @click.option("--headless", is_flag=True, help="No screen: one status line per second.")
+@click.option("--sync-every", "sync_every", type=float, default=None,
+              help="Flash the LED sync pattern every this many seconds (video sync).")
 @fault_options
 def pilot(use_sim, robot_addr, gaits_path, log_path, input_kind, script_path, duration,
-          take_over, headless, **kw) -> None:
+          take_over, headless, sync_every, **kw) -> None:
     """Pilot the robot (or `--sim`, the emulated one) with a gamepad, keys or a script."""
     from amoebot.host.clock import RealClock
     from amoebot.host.console import TerminalKeys
@@ -192,6 +200,7 @@ def pilot(use_sim, robot_addr, gaits_path, log_path, input_kind, script_path, du
         source = MuxSource(keyboard, GamepadSource())
     link = RobotLink(UdpTransport(host, port), clock.now, log=log)
     loop = PilotLoop(link, lib, robot, source, log, clock, takeover=take_over)
+    loop.sync_every_s = _positive(sync_every, "--sync-every")
     if isinstance(source, ScriptSource) and duration is None:
         duration = source.end_s + 1.0
     keys = TerminalKeys()
@@ -250,8 +259,11 @@ def _headless(loop, duration, srv) -> None:
               help="Give up after this simulated time (s).")
 @click.option("--scale", type=float, default=1.0, show_default=True,
               help="Scale the course about the tank centre (smaller = quicker).")
+@click.option("--sync-every", "sync_every", type=float, default=None,
+              help="Flash the LED sync pattern every this many seconds (video sync).")
 @fault_options
-def mission(kind, use_sim, gaits_path, log_path, plot_path, timeout, scale, **kw) -> None:
+def mission(kind, use_sim, gaits_path, log_path, plot_path, timeout, scale, sync_every,
+            **kw) -> None:
     """Scripted thesis experiments (waypoints, figure-eight) with a closed-loop pilot."""
     from amoebot.host.mission import run_mission
     from amoebot.host.session import default_log_path
@@ -261,7 +273,8 @@ def mission(kind, use_sim, gaits_path, log_path, plot_path, timeout, scale, **kw
     log_path = log_path or default_log_path("mission")
     plot_path = plot_path or log_path.rsplit(".", 1)[0] + ".png"
     res = run_mission(kind, emu, robot, gaits_path, log_path, timeout_s=timeout, scale=scale,
-                      plot_path=plot_path, progress=True)
+                      plot_path=plot_path, progress=True, sync_every_s=_positive(
+                          sync_every, "--sync-every"))
     click.echo(res.report())
     if not res.completed:
         sys.exit(2)

@@ -249,7 +249,8 @@ def plot_mission(pilot: WaypointPilot, tank_m: tuple[float, float], path: str, t
 def run_mission(kind: str, emu: Emulator, robot, gaits_path: str | None, log_path: str,
                 timeout_s: float = 1800.0, scale: float = 1.0, plot_path: str | None = None,
                 progress: bool = False, reach_m: float = REACH_M,
-                waypoints: np.ndarray | None = None) -> MissionResult:
+                waypoints: np.ndarray | None = None,
+                sync_every_s: float | None = None) -> MissionResult:
     """Fly a mission in the lock-step emulator; returns the result (and writes the logs).
     `waypoints` (n, 2) m replaces the named course (tests fly shorter ones)."""
     lib = load_library(gaits_path)
@@ -262,6 +263,7 @@ def run_mission(kind: str, emu: Emulator, robot, gaits_path: str | None, log_pat
     wp_pilot = WaypointPilot(lib, wps, lambda: emu.pose, reach_m)
     source = FunctionSource(wp_pilot.command, "mission pilot")
     loop = PilotLoop(link, lib, robot, source, log, sim.clock)
+    loop.sync_every_s = sync_every_s
     t0 = sim.clock.now()
     prog = None
     if progress:

@@ -61,6 +61,8 @@ class PilotLoop:
         self.poll_s = 0.01
         self.on_poll = None   # e.g. the console's input handling between ticks
         self.reclaim_after_s = 1.5
+        self.sync_every_s: float | None = None   # flash the LED sync pattern periodically
+        self._last_sync: float | None = None
 
     def _event(self, text: str) -> None:
         self.status_.events.append(text)
@@ -124,6 +126,10 @@ class PilotLoop:
             plan = self.planner.next_window(gait, t_start, cmd, tel.t_robot)
             plan.seq = lk.send_window(plan.start, plan.period, plan.shapes)
             st.window_seq = plan.seq
+        if self.sync_every_s and lk.state == "granted" and tel is not None and (
+                self._last_sync is None or now - self._last_sync >= self.sync_every_s):
+            self._last_sync = now
+            self.sync()
         dt = time.perf_counter() - c0
         if len(self.compute_times) < 200_000:
             self.compute_times.append(dt)

@@ -152,9 +152,12 @@ def test_mission_cli_exit_codes_and_report(tmp_path):
             "--truth-out", str(tmp_path / "t.csv")]
     r = _run([*args, "--timeout", "3"])
     assert r.exit_code == 2 and "NOT completed" in r.output
-    r = _run([*args, "--scale", "0.2", "--timeout", "300",
+    r = _run([*args, "--scale", "0.2", "--timeout", "300", "--sync-every", "5",
               "--plot", str(tmp_path / "m.png")])
     assert r.exit_code == 0, r.output
     assert "COMPLETED" in r.output and "closest" in r.output and "path length" in r.output
     assert (tmp_path / "m.png").exists() and (tmp_path / "t.csv").exists()
-    assert read_pilot_log(tmp_path / "m.jsonl").gait["gait"]
+    lg = read_pilot_log(tmp_path / "m.jsonl")
+    assert lg.gait["gait"] and lg.sync["t"].size >= 2
+    r = _run([*args, "--sync-every", "0"])
+    assert r.exit_code == 1 and "--sync-every" in r.output

@@ -301,3 +301,34 @@ def test_bad_physics_option(robot):
 
     with pytest.raises(EmulatorError, match="physics"):
         Emulator(robot, (3.0, 2.0), physics="magic")
+
+
+def test_real_time_pilot_through_the_fault_relay(robot, lib):
+    """Real sockets on 127.0.0.1: emulator <- relay (30 % loss up and down) <- pilot.
+    The link statistics see the loss and the robot is still driven."""
+    from amoebot.host.clock import RealClock
+    from amoebot.host.faults import UdpFaultRelay
+    from amoebot.host.link import RobotLink, UdpTransport
+
+    emu = Emulator(robot, (3.0, 2.0), record=True)
+    srv = RealtimeServer(emu, udp_port=0, legacy_port=None, speed=1.0, say=lambda m: None)
+    srv.start()
+    relay = UdpFaultRelay(srv.udp_port, up=FaultSpec(loss=0.3, seed=1),
+                          down=FaultSpec(loss=0.3, seed=2))
+    try:
+        clock = RealClock()
+        kb = KeyboardSource()
+        kb.key("w")
+        link = RobotLink(UdpTransport("127.0.0.1", relay.port), clock.now)
+        loop = PilotLoop(link, lib, robot, kb, None, clock)
+        loop.run(until=4.0)
+        st = link.stats
+        assert link.state == "granted"
+        assert 0.1 < st.downlink_loss < 0.6 and 0.1 < st.uplink_loss < 0.6
+        assert relay.models["up"].dropped > 0
+    finally:
+        relay.close()
+        srv.stop()
+    with srv.lock:
+        shape = np.array(emu.record.shape)
+    assert np.ptp(shape[:, 0]) > 0.1     # the fins swam despite the loss

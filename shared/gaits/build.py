@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.dynamics import ShapeTrajectory, simulate_free
+from amoebot.shared.errors import AmoebotError, InfeasibleShapeError
 from amoebot.shared.gaits import (
     assemble,
     dynamic,
@@ -39,6 +40,10 @@ from amoebot.shared.hydro import AmoebotModel
 from amoebot.shared.robot import Coefficients, Robot
 
 STAGES = ("kinematic", "pacing", "predict", "fields")
+
+
+class BuildError(AmoebotError):
+    """Inputs with which no gait library can be built (named file, field and unit)."""
 
 
 @dataclass
@@ -146,16 +151,24 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
                   "half_turn_ccw": ("eta_theta s.t. g_theta = g~_theta/2 (4.60)", hturn),
                   "steer_forward_left": ("eta_s = (g_x/g~_x + g_theta/g~_theta)/D (4.61)",
                                          steer)}
+    lin_model = AmoebotModel(robot, lin)
     for name, (text, res) in objectives.items():
-        g_exact, D_exact = exact.displacement_and_cost(res.coeffs)
+        dense = robot.r_min + fourier.evaluate(res.coeffs, np.linspace(0, 2 * np.pi, 2048)) * (
+            robot.r_max - robot.r_min)
+        if not lin_model.feasible(dense).all():
+            raise InfeasibleShapeError(f"optimised {name} gait leaves the fin geometry's "
+                                       "feasible region inside the shape limits")
+        # halving the step from n_conv to 2 n_conv changes g by < 0.1 %: report g(2 n_conv)
         n_conv, rel = kinematic.converged_steps(exact, res.coeffs, n0=64)
+        g_exact, D_exact = exact.displacement_and_cost(res.coeffs, 2 * n_conv)
         out[name] = {
             "fourier": res.coeffs,
             "kinematic": {"objective": text, "efficiency": res.efficiency,
                           "g_surrogate": res.g, "g_per_cycle": g_exact, "cost_D": D_exact,
                           "optimiser_success": res.success, "optimiser_message": res.message,
                           "iterations": res.nit, "winning_start": res.start,
-                          "n_steps_converged": n_conv, "halving_step_rel_change": rel},
+                          "n_steps": 2 * n_conv, "halving_step_rel_change": rel,
+                          "feasible": True, "inside_shape_limits": True},
         }
     return out
 
@@ -248,6 +261,13 @@ def build_library(robot: Robot, lin: Coefficients | None = None,
     prog = prog or Progress()
     lin = lin or robot.coeffs("linear")
     mqc = mq or robot.coeffs("mass_quadratic")
+    sources = coeff_sources or {}
+    if not (lin.rho_l_x > 0 or lin.rho_l_y > 0):
+        raise BuildError(f"{sources.get('linear', robot.source)}: the linear-drag model needs "
+                         "rho_l_x or rho_l_y > 0 (N*s/m^2) for the kinematic stage")
+    if not (mqc.rho_q_x > 0 or mqc.rho_q_y > 0 or mqc.rho_l_x > 0 or mqc.rho_l_y > 0):
+        raise BuildError(f"{sources.get('mass_quadratic', robot.source)}: the dynamic model "
+                         "has no drag at all (rho_q_*, rho_l_* all 0): no limit cycle exists")
     model_mq = AmoebotModel(robot, mqc)
     times: dict[str, float] = {}
     cpu: dict[str, float] = {}
@@ -274,7 +294,6 @@ def build_library(robot: Robot, lin: Coefficients | None = None,
     fields = assemble.fields_for(gaits, robot, opt.resolution, lambda _n: prog.advance())
     _timed(times, "fields", t0, cpu, c0)
 
-    sources = coeff_sources or {}
     coeff_meta = {
         "linear": {"values": lin.as_dict(), "source": sources.get("linear",
                                                                   "robot description")},

@@ -84,3 +84,19 @@ def test_plots(built, tmp_path):
              plots.plot_gait(lib, ROBOT, "steer_forward_left", tmp_path / "g.png")]
     for f in files:
         assert f.stat().st_size > 10_000
+
+
+def test_coefficients_without_drag_are_refused_cleanly(tmp_path):
+    write_coefficients(tmp_path / "nolin.json", Coefficients(rho_m_y=1.0), {"model": "linear"})
+    run = CliRunner().invoke(cli, ["gaits", "build", "--quick", "--coeffs",
+                                   str(tmp_path / "nolin.json"), "--out",
+                                   str(tmp_path / "x.amoebot")])
+    assert run.exit_code == 1, run.output
+    assert "nolin.json" in run.output and "rho_l_y" in run.output
+    assert "Traceback" not in run.output and not (tmp_path / "x.amoebot").exists()
+    write_coefficients(tmp_path / "a.json", Coefficients(rho_l_y=20.0), {"model": "linear"})
+    run = CliRunner().invoke(cli, ["gaits", "build", "--quick", "--coeffs",
+                                   str(tmp_path / "a.json"), "--coeffs",
+                                   str(tmp_path / "a.json"), "--out",
+                                   str(tmp_path / "x.amoebot")])
+    assert run.exit_code == 1 and "second --coeffs" in run.output

@@ -188,3 +188,13 @@ def test_shipped_fields_respect_limits_and_converge_onto_their_gaits():
         dense = g.shape_hat(np.linspace(0, 2 * np.pi, 3000, endpoint=False))
         d = np.linalg.norm(((r - lib.r_min) / span)[:, None] - dense[None], axis=-1).min(1)
         assert d.max() < 0.03, (name, d.max())
+
+
+def test_mirrored_gait_has_the_mirrored_field():
+    """steer_forward_right = mirror(steer_forward_left): C_M(a_L, a_R, D) = P C(a_R, a_L, D)."""
+    lib = load_library()
+    left = lib.field("steer_forward_left").grid
+    right = lib.field("steer_forward_right").grid
+    mirrored = np.swapaxes(left, 0, 1)[..., [1, 0, 2]]
+    close = np.isclose(right, mirrored, rtol=1e-5, atol=1e-7).all(axis=-1)
+    assert close.mean() > 0.995          # nearest-point ties may break the other way

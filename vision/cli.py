@@ -349,10 +349,15 @@ def overlay(video: str, track_path: str, log_path: str, out: str, calib_path: st
 @click.option("--coeffs", "coeffs_path", type=click.Path(dir_okay=False),
               help="Coefficients file for the model (default: the library's, else the "
                    "robot description's mass_quadratic set).")
+@click.option("--shapes", "shape_source", type=click.Choice(["auto", "telemetry", "windows"]),
+              default="auto", show_default=True,
+              help="Drive the model with the measured shapes (telemetry) or the commanded "
+                   "windows; auto = telemetry when logged at >= 5 Hz.")
 @click.option("--out-dir", default=".", show_default=True, type=click.Path(file_okay=False),
               help="Where validation.csv and validation.png go.")
 def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | None,
-             offset: float | None, coeffs_path: str | None, out_dir: str) -> None:
+             offset: float | None, coeffs_path: str | None, shape_source: str,
+             out_dir: str) -> None:
     """Tracked displacement/rotation per gait cycle vs. the model's prediction."""
     import numpy as np
     from rich.console import Console
@@ -381,7 +386,10 @@ def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | N
         from amoebot.shared.coeffs_file import read_coefficients
 
         model = model.with_coeffs(read_coefficients(coeffs_path)[0])
-    sim = predicted_motion(log, model)
+    from amoebot.vision.logtime import logged_shapes
+
+    used = logged_shapes(log, shape_source)[2]
+    sim = predicted_motion(log, model, source=shape_source)
     res = _sync_from_options(sync_path, offset)
     if res is None:
         from amoebot.vision.sync import sync_xcorr
@@ -413,7 +421,8 @@ def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | N
         t.add_row(r["gait"], str(r["cycles"]), *cells,
                   f"{e[0] * 1000:.1f}, {e[1] * 1000:.1f} / {np.degrees(e[2]):.2f}")
     Console().print(t)
-    click.echo(f"wrote {out / 'validation.csv'} and {out / 'validation.png'}")
+    click.echo(f"model driven by the {used}; wrote {out / 'validation.csv'} and "
+               f"{out / 'validation.png'}")
 
 
 __all__ = ["AmoebotError", "vision"]

@@ -75,12 +75,39 @@ def gait_at(log: PilotLog, t: np.ndarray) -> np.ndarray:
     return names[idx]
 
 
-def predicted_motion(log: PilotLog, model, dt: float = 0.005):
-    """Simulate the free robot (shared.dynamics) from the commanded shapes, from rest at
-    the identity pose: SimResult with t on the log clock."""
+def measured_shapes(log: PilotLog) -> tuple[np.ndarray, np.ndarray]:
+    """(t (n,) log s, r (n, 3)) from telemetry `shape_measured` (what the servos report,
+    after the firmware's slew limits), on the robot clock mapped to the log clock."""
+    tel = log.telemetry
+    if len(tel["t"]) < 4:
+        raise FileFormatError(f"{log.path}: fewer than 4 telemetry records, no measured shapes")
+    t = tel["t_robot"] + robot_to_host_offset(log)
+    order = np.argsort(t, kind="stable")
+    t, r = t[order], tel["shape_measured"][order]
+    keep = np.concatenate([[True], np.diff(t) > 1e-9])
+    return t[keep], r[keep]
+
+
+def logged_shapes(log: PilotLog, source: str = "auto") -> tuple[np.ndarray, np.ndarray, str]:
+    """Shapes to drive the model with: "telemetry" (measured), "windows" (commanded), or
+    "auto" (telemetry when there are at least 5 Hz of it, else windows)."""
+    if source not in ("auto", "telemetry", "windows"):
+        raise ValueError(f"shape source must be auto, telemetry or windows, not {source!r}")
+    if source == "auto":
+        tel_t = log.telemetry["t"]
+        dense = len(tel_t) >= 4 and (tel_t[-1] - tel_t[0]) / max(len(tel_t) - 1, 1) <= 0.2
+        source = "telemetry" if dense else "windows"
+    if source == "telemetry":
+        return (*measured_shapes(log), "telemetry shape_measured")
+    return (*commanded_shapes(log), "window commands")
+
+
+def predicted_motion(log: PilotLog, model, dt: float = 0.005, source: str = "auto"):
+    """Simulate the free robot (shared.dynamics) from the logged shapes (see
+    `logged_shapes`), from rest at the identity pose: SimResult with t on the log clock."""
     from amoebot.shared.dynamics import ShapeTrajectory, simulate_free
 
-    t, r = commanded_shapes(log)
+    t, r, _ = logged_shapes(log, source)
     if len(t) < 4 or t[-1] - t[0] < 4 * dt:
         raise FileFormatError(f"{log.path}: too few commanded shapes to simulate")
     traj = ShapeTrajectory.from_samples(t, r)

@@ -64,7 +64,7 @@ def test_validate_without_windows_or_cycles(clip, tmp_path):
 
     lib = write_demo_library(tmp_path / "g.amoebot", 100.0)   # cycles longer than the run
     res = _run("validate", "--track", clip.track, "--log", log, "--gaits", lib,
-               "--offset", "1.55")
+               "--offset", "1.55", "--shapes", "windows")
     assert res.exit_code == 1 and "no window records" in res.output
     res = _run("validate", "--track", clip.track, "--log", clip.run.log_path, "--gaits", lib,
                "--offset", "1.55", "--out-dir", str(tmp_path))

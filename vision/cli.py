@@ -206,15 +206,22 @@ def calibrate(source: str, markers_path: str, out: str, charuco: str | None,
 @click.option("--calib", "calib_path", required=True, type=click.Path(dir_okay=False))
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="track.csv")
 @click.option("--max-frames", type=int, help="Stop after this many frames.")
+@click.option("--mat", "mat_path", type=click.Path(dir_okay=False),
+              help="Also write the track as a MATLAB .mat file.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def track(video: str, calib_path: str, out: str, max_frames: int | None, quiet: bool) -> None:
+def track(video: str, calib_path: str, out: str, max_frames: int | None,
+          mat_path: str | None, quiet: bool) -> None:
     """Track the deck marker: detection -> pose -> Kalman filter -> RTS smoother."""
     from amoebot.vision.calibrate import load_calibration
     from amoebot.vision.track import track_video
+    from amoebot.vision.track_file import export_track_mat, read_track
 
     cal = load_calibration(calib_path)
     cols, st = track_video(video, cal, out, progress=not quiet, max_frames=max_frames,
                            calib_path=calib_path)
+    if mat_path:
+        export_track_mat(read_track(out), mat_path)
+        click.echo(f"wrote {mat_path}")
     q = list(cols["quality"])
     click.echo(f"wrote {out}: {st.frames} frames, {st.detected} detections "
                f"({q.count('gated')} gated as outliers, {q.count('predicted')} predicted)")

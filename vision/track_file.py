@@ -131,3 +131,20 @@ def read_track(path: str | Path) -> Track:
     if len(rows) > 1 and np.any(np.diff(cols["t"]) <= 0):
         raise FileFormatError(f"{src}: column t (s) must increase")
     return Track(src, cols, meta)
+
+
+def export_track_mat(track: Track, out_path: str | Path) -> str:
+    """The track as a MATLAB .mat (v5): one variable `track` (struct of column vectors,
+    `quality` as a char matrix) and `units`, written atomically."""
+    from scipy.io import savemat
+
+    data: dict[str, Any] = {c: track[c] for c in _NUMERIC}
+    data["quality"] = np.array(track["quality"], dtype=object)
+    units = {c: UNITS[c] for c in COLUMNS}
+    out = str(out_path)
+    tmp = out + ".tmp"
+    with open(tmp, "wb") as f:
+        savemat(f, {"track": data, "units": units, "meta": dict(track.meta)},
+                do_compression=True)
+    os.replace(tmp, out)
+    return out

@@ -57,7 +57,10 @@ class VideoReader:
             ok, frame = self._cap.read()
             if not ok or frame is None:
                 expected = self.frame_count
-                if max_frames is None and expected > 0 and i < expected - 1:
+                # Some containers only estimate the count (duration x mean rate): call it
+                # truncated only when the stream also stops well before the duration.
+                short_in_time = self.fps <= 0 or last_t < (expected - 2) / self.fps
+                if max_frames is None and expected > 0 and i < expected - 1 and short_in_time:
                     self.stop_reason = (
                         f"{self.path}: the video ends at frame {i} of the {expected} its "
                         f"header announces (t = {max(last_t, 0):.3f} s): truncated or corrupt")

@@ -81,6 +81,13 @@ def test_track_file_round_trip_and_errors(tmp_path):
         read_track(tmp_path / "c.csv")
     from amoebot.shared.track_file import read_track as shared_read
     assert shared_read(p).n == n
+    from scipy.io import loadmat
+
+    from amoebot.vision.track_file import export_track_mat
+    export_track_mat(tr, tmp_path / "t.mat")
+    m = loadmat(tmp_path / "t.mat")
+    np.testing.assert_allclose(m["track"]["x"][0, 0].ravel(), cols["x"])
+    assert str(m["units"]["omega"][0, 0][0]) == "rad/s"
 
 
 @pytest.fixture(scope="module")
@@ -172,6 +179,22 @@ def test_h264_input_is_read(clip, short_clip, tmp_path):
     gt = clip.truth_at(tr["t"] - clip.t_first)      # this clip starts at truth t = 0
     assert np.sqrt(np.mean((tr["x"] - gt[:, 0]) ** 2 + (tr["y"] - gt[:, 1]) ** 2)) < 0.005
     np.testing.assert_allclose(np.diff(tr["t"]), 0.05, atol=1e-3)
+    # Variable frame rate: a 0.5 s pause after frame 10. The tracker takes the file's
+    # timestamps (not frame / fps), and an estimated frame count is not a truncation.
+    vfr = tmp_path / "vfr.mkv"
+    subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-i", short_clip, "-vf",
+                    "settb=1/1000,setpts='(N/20+gte(N,10)*0.5)/TB'", "-fps_mode",
+                    "passthrough", "-c:v", "libx264", "-crf", "16", "-pix_fmt", "yuv420p",
+                    str(vfr)], check=True)
+    track_video(str(vfr), load_calibration(clip.calib), out, progress=False)
+    tv = read_track(out)
+    assert tv.n == 31 and tv.meta["stopped"] == "end of video"
+    dt = np.diff(tv["t"])
+    np.testing.assert_allclose(dt[9], 0.55, atol=1e-3)
+    np.testing.assert_allclose(np.delete(dt, 9), 0.05, atol=1e-3)
+    content_t = np.where(np.arange(tv.n) >= 10, tv["t"] - 0.5, tv["t"])
+    g2 = clip.truth_at(content_t - clip.t_first)
+    assert np.sqrt(np.mean((tv["x"] - g2[:, 0]) ** 2 + (tv["y"] - g2[:, 1]) ** 2)) < 0.005
 
 
 def test_render_cli_and_bad_truth_log(tmp_path, clip):

@@ -198,3 +198,14 @@ def test_mirrored_gait_has_the_mirrored_field():
     mirrored = np.swapaxes(left, 0, 1)[..., [1, 0, 2]]
     close = np.isclose(right, mirrored, rtol=1e-5, atol=1e-7).all(axis=-1)
     assert close.mean() > 0.995          # nearest-point ties may break the other way
+
+
+def test_a_loaded_library_saves_back_unchanged(tmp_path):
+    lib = load_library()
+    save_library(tmp_path / "copy.amoebot", lib)
+    again = load_library(tmp_path / "copy.amoebot")
+    assert again.names == lib.names and again.meta["build"] == lib.meta["build"]
+    for n in lib.names:
+        assert again.predicted(n) == lib.predicted(n)
+        if lib.field(n).grid is not None:
+            np.testing.assert_array_equal(again.field(n).grid, lib.field(n).grid)

@@ -209,3 +209,23 @@ def test_a_loaded_library_saves_back_unchanged(tmp_path):
         assert again.predicted(n) == lib.predicted(n)
         if lib.field(n).grid is not None:
             np.testing.assert_array_equal(again.field(n).grid, lib.field(n).grid)
+
+
+@pytest.mark.parametrize("name", ["forward", "steer_forward_left"])
+def test_flying_the_field_reproduces_the_predicted_period(name):
+    """The pilot integrates the field; on the limit cycle its period must be the one the
+    dynamic stage assumed (same speed law 4.69 and pacing)."""
+    lib = load_library()
+    g, f = lib.gait(name), lib.field(name)
+    span = lib.r_max - lib.r_min
+    r = lib.r_min + g.points_hat[0] * span
+    dt, t, prev, laps = 0.02, 0.0, 0, []
+    for _ in range(int(3.2 * g.predicted["period_s"] / dt)):
+        r = r + dt * f.evaluate(r + 0.5 * dt * f.evaluate(r))
+        t += dt
+        i = int(np.argmin(np.linalg.norm(g.points_hat - (r - lib.r_min) / span, axis=1)))
+        if i < prev - len(g.points_hat) // 2:
+            laps.append(t)                       # passed the start point again
+        prev = i
+    assert len(laps) >= 3
+    np.testing.assert_allclose(np.diff(laps), g.predicted["period_s"], rtol=0.01)

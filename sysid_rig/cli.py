@@ -324,9 +324,9 @@ def _fit_flags(f):
         click.option("--bootstrap", type=int, default=200, show_default=True),
         click.option("--shape", type=click.Choice(["measured", "commanded"]),
                      default="measured", show_default=True),
-        click.option("--mount", type=click.Choice(["cutoff", "model", "off"]),
-                     default="cutoff", show_default=True,
-                     help="Mount resonance: filter below it, model it, or ignore it."),
+        click.option("--mount", type=click.Choice(["model", "cutoff", "off"]),
+                     default="model", show_default=True,
+                     help="Mount resonance: model it, filter below it, or ignore it."),
         click.option("--seed", type=int, default=0, show_default=True),
     ]):
         f = opt(f)

@@ -46,7 +46,7 @@ class FitOptions:
     fit_rate_hz: float | None = None  # None: min(fs, 10 x cutoff)
     use_commanded: bool = False
     direction: str | None = None  # only trials of this direction
-    mount: str = "cutoff"  # cutoff: cut below the mount resonance; model: fit it; off
+    mount: str = "model"  # model: fit the mount resonance; cutoff: cut below it; off
     bootstrap: int = 200
     folds: int = 5
     seed: int = 0
@@ -220,6 +220,23 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     f_c0 = opts.cutoff_hz or default_cutoff(fs)
     f_sh = opts.shape_cutoff_hz or default_cutoff(fs)
     prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh) for t in trials]
+    # Keep the part of the trials where the fin moves, with margins for the filters' tails
+    # and the mount's ring: outside it R = 0 and the forces hold noise only.
+    act = np.max([np.abs(p.rd).max(1) for p in prepared], axis=0)
+    moving = np.flatnonzero(act > 1e-3 * max(act.max(), 1e-300))
+    if opts.window_s is None and len(moving):
+        k0 = max(0, moving[0] - int(0.5 * fs))
+        k1 = min(len(grid), moving[-1] + int(1.0 * fs))
+        crop = slice(k0, k1)
+    else:
+        crop = slice(0, len(grid))
+
+    def cropped(p: Prepared) -> Prepared:
+        return Prepared(p.trial, p.t[crop], p.fs, p.r[crop], p.rd[crop], p.rdd[crop],
+                        p.obs_raw[crop])
+
+    prepared = [cropped(p) for p in prepared]
+    full_grid, grid = grid, grid[crop]
     lap("preprocess")
 
     f_fit = opts.fit_rate_hz or min(fs, 10.0 * f_c0)
@@ -329,7 +346,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     # one number; the full regressor is then built once, at that lag.
     lag = opts.lag_s or 0.0
     if opts.lag_s is None:
-        sub = list(range(min(len(trials), 6)))
+        sub = list(range(min(len(trials), 4)))
         obs_sub = [obs[i] for i in sub]
         R_sub = regress([prepared[i] for i in sub])
         lap("regressor")
@@ -337,8 +354,8 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         lap("align")
         for _ in range(2 if ring is not None and opts.mount == "model" else 0):
             # again with the mount's ring in the model, at the shapes of the current lag
-            R_sub = regress([prepare_trial(trials[i], geom, opts, grid, fs, f_sh, lag)
-                             for i in sub])
+            R_sub = regress([cropped(prepare_trial(trials[i], geom, opts, full_grid, fs, f_sh,
+                                                   lag)) for i in sub])
             lap("regressor")
             _, R_sub_h = mount_model(ring, R_sub, obs_sub)
             d_lag = search_lag(f_c, R_sub_h, obs_sub)
@@ -347,11 +364,38 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
             if abs(d_lag) < 0.05 / fs:
                 break
     if lag != 0.0:
-        prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh, lag) for t in trials]
+        prepared = [cropped(prepare_trial(t, geom, opts, full_grid, fs, f_sh, lag))
+                    for t in trials]
         lap("preprocess")
     R_raw = regress(prepared)
     lap("regressor")
     if ring is not None and opts.mount == "model":
+        # refine (f0, zeta) against the fit residual on a few trials (the still-phase ring
+        # alone gives them to a few %), then g and the coefficients on all trials
+        sub = list(range(min(len(trials), 4)))
+        Rs, Os = [R_raw[i] for i in sub], [obs[i] for i in sub]
+
+        Rf_s, bl_s = build(f_c, Rs, Os)
+        A0 = np.concatenate([R.reshape(-1, 6)[:, prob.idx] for R in Rf_s])
+        y_s = np.concatenate([b[1] for b in bl_s])
+
+        def cost_ring(p: np.ndarray) -> float:
+            # O = R rho + (R_G - R) (g rho): linear in (rho, g rho), so one unconstrained
+            # least squares per candidate ring is enough to rank candidates
+            unit = Mount(float(p[0]), float(abs(p[1])), 1.0, ring.fit_r2)
+            RGf, _ = build(f_c, [unit.filter(R, fs) for R in Rs], Os)
+            A1 = np.concatenate([R.reshape(-1, 6)[:, prob.idx] for R in RGf]) - A0
+            A = np.hstack([A0, A1])
+            sol, *_ = np.linalg.lstsq(A / np.linalg.norm(A, axis=0).clip(1e-300), y_s,
+                                      rcond=None)
+            res = y_s - (A / np.linalg.norm(A, axis=0).clip(1e-300)) @ sol
+            return float(res @ res)
+
+        f0, z0 = ring.f0_hz, ring.zeta
+        p = optimize.minimize(cost_ring, [f0, z0], method="Nelder-Mead", options={
+            "initial_simplex": [[f0, z0], [1.03 * f0, z0], [f0, 1.3 * z0]],
+            "xatol": 2e-3, "fatol": 1e-12, "maxiter": 30}).x
+        ring = Mount(float(p[0]), float(abs(p[1])), 0.0, ring.fit_r2)
         mount, R_raw = mount_model(ring, R_raw, obs)
     lag_used = lag
     Rf, blocks = build(f_c, R_raw, obs)

@@ -17,10 +17,17 @@ the weak coefficient (rho_m_x) however the data are filtered. So:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize, signal
+
+
+@functools.lru_cache(maxsize=256)
+def _second_order(f0_hz: float, zeta: float, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    w = 2 * np.pi * f0_hz
+    return signal.bilinear([w * w], [1.0, 2 * zeta * w, w * w], fs)
 
 
 @dataclass(frozen=True)
@@ -32,8 +39,7 @@ class Mount:
 
     def filter(self, x: np.ndarray, fs: float) -> np.ndarray:
         """H applied causally along axis 0 (x is a force or a stack of regressor columns)."""
-        w = 2 * np.pi * self.f0_hz
-        b, a = signal.bilinear([w * w], [1.0, 2 * self.zeta * w, w * w], fs)
+        b, a = _second_order(self.f0_hz, self.zeta, fs)
         return x + self.gain * (signal.lfilter(b, a, x, axis=0) - x)
 
     def as_dict(self) -> dict[str, float]:

@@ -137,7 +137,7 @@ def observability(
         entry["reason"] = "; ".join(reasons)
         per.append(entry)
     nulls = []
-    for s, v in zip(sv, Vt, strict=True):
+    for s, v in zip(sv if sv[0] > 0 else [], Vt, strict=False):
         if s <= rank_tol * sv[0] or s <= 1e-3 * sv[0]:
             terms = [f"{v[j]:+.2f}*{free[j]}" for j in np.argsort(-np.abs(v)) if abs(v[j]) > 0.1]
             nulls.append(f"{' '.join(terms)} (singular value {s / sv[0]:.1e} of the largest)")

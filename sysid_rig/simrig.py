@@ -81,19 +81,20 @@ class SensorModel:
         if name == "noiseless":
             return cls()
         if name == "realistic":
-            # ~2 % of the sweep's peak force as white noise, bias and drift of a strain
-            # gauge, a visible cantilever ring (Fig. 4.6) and the servo's lag. The angle is
+            # White noise of a small ATI cell at 1 kHz (~1 % of the sweep's 2.3 N peak), bias
+            # and drift of a strain gauge, a visible cantilever ring (Fig. 4.6; a fifth of
+            # the force passes through a 15 Hz, 5 %-damped mode) and the servo's lag. The angle is
             # reported unquantised: a 4096-count encoder read at 1 kHz is a staircase whose
             # second difference swamps rho_m_x (docs/rig.md); add it with
             # servo_counts_per_rev=4096 and fit the commanded shape instead.
             return cls(
-                noise_N=0.05,
-                noise_Nm=0.005,
+                noise_N=0.02,
+                noise_Nm=0.002,
                 bias_N=0.5,
                 drift_N=0.02,
                 resonance_hz=15.0,
                 resonance_zeta=0.05,
-                resonance_gain=0.25,
+                resonance_gain=0.2,
                 servo_delay_s=0.02,
             )
         raise ValueError(f"unknown sensor preset {name!r} (noiseless, realistic)")
@@ -134,7 +135,7 @@ class SimBench:
         clock: WallClock | VirtualClock,
         rate_hz: float = 1000.0,
         seed: int = 0,
-        tail_s: float = 3.0,
+        tail_s: float = 1.5,
     ) -> None:
         self.robot, self.geometry, self.coeffs, self.sensor = robot, geometry, coeffs, sensor
         self.clock, self.rate_hz, self.tail_s = clock, float(rate_hz), tail_s
@@ -302,6 +303,7 @@ class SimLoadCell(LoadCell):
     def _poll(self, timeout: float) -> FTBlock:
         if self._k is None:
             self.start()
+        # virtual time: hand out 0.1 s at a time (a real sensor would have streamed them)
         self.clock.sleep(max(timeout, 1.0 / self.sample_rate_hz))
         k_now = int(math.floor(self.clock.now() * self.sample_rate_hz))
         n = max(k_now - self._k + 1, 0)

@@ -38,6 +38,11 @@ OTHER = Coefficients(rho_m_x=0.6, rho_m_y=3.0, rho_q_y=120.0)
 
 
 @pytest.fixture(scope="session")
+def other_coeffs():
+    return OTHER
+
+
+@pytest.fixture(scope="session")
 def robot():
     return load_robot()
 

@@ -185,3 +185,24 @@ def test_lens_calibration_from_charuco_fixes_distortion(clip, tmp_path):
     assert cal.meta["lens"] == "charuco" and cal.meta["lens_rms_px"] < 0.5
     assert errs["lens"] < 0.005
     assert errs["pinhole"] > 2 * errs["lens"]
+
+
+def test_pose_from_corners_with_marker_offset(clip):
+    """A deck marker off the float centre and rotated: the body pose comes back exactly."""
+    import dataclasses
+
+    from amoebot.vision.outline_draw import to_world
+    from amoebot.vision.track import pose_from_corners
+
+    cal = load_calibration(clip.calib)
+    rm = dataclasses.replace(cal.layout.robot, offset=(0.05, -0.02))
+    cal.layout = dataclasses.replace(cal.layout, robot=rm)
+    cam = clip.render["camera"]
+    c = Camera(np.array(cam["K_px"]), np.array(cam["R"]), np.array(cam["C_m"]),
+               tuple(cam["size_px"]))
+    for pose in ([0.3, 0.6, 0.0], [0.9, 0.2, 2.5], [0.6, 0.45, -3.1]):
+        corners = to_world(rm.corners_body(), pose)
+        uv = c.project(np.column_stack([corners, np.full(4, rm.height)]))
+        got = pose_from_corners(cal, uv)
+        np.testing.assert_allclose(got[:2], pose[:2], atol=0.0015)
+        assert abs(np.angle(np.exp(1j * (got[2] - pose[2])))) < np.radians(0.3)

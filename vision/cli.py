@@ -294,6 +294,10 @@ def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str |
         try:
             t, sig, how = led_signal(video, tr, cal, region)  # type: ignore[arg-type]
             res = sync_led(t, sig, log.sync["t"])
+            if res.detail["pairing"].startswith("ambiguous"):
+                # One flash, several sync records: let the motion say which one it was.
+                hint = _xcorr(tr, log, robot_from_context())
+                res = sync_led(t, sig, log.sync["t"], hint_offset=hint.offset_s)
             res.detail["led_sampling"] = how
         except SyncError as exc:
             if method == "led":

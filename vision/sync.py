@@ -233,8 +233,45 @@ def find_pattern(t: np.ndarray, on: np.ndarray, bits: np.ndarray, period: float,
     return events
 
 
+def _pair_events(tv: np.ndarray, tl: np.ndarray, hint_offset: float | None
+                 ) -> tuple[np.ndarray, np.ndarray, str]:
+    """Pair flashes seen in the video with sync records of the log. The camera may have
+    started after the first flash or stopped before the last: try every index shift and
+    keep the one whose pairs fit t_log = a + b t_video best (most pairs first)."""
+    if len(tv) == 1 and len(tl) == 1:
+        return tv, tl, "one flash"
+    if len(tv) == 1:
+        if hint_offset is None:
+            return tv, tl[:1], "ambiguous: one flash in the video, several in the log; " \
+                "took the first (give --offset or keep both flashes in view)"
+        k = int(np.argmin(np.abs(tl - (tv[0] + hint_offset))))
+        return tv, tl[k:k + 1], "one flash, chosen with the cross-correlation estimate"
+    best = None
+    for shift in range(-(len(tv) - 1), len(tl)):
+        j = np.arange(len(tv))
+        k = j + shift
+        ok = (k >= 0) & (k < len(tl))
+        if ok.sum() < min(2, len(tv)):
+            continue
+        a_v, a_l = tv[ok], tl[k[ok]]
+        if ok.sum() >= 2:
+            b, a = np.polyfit(a_v, a_l, 1)
+            if abs(b - 1) > 0.01:          # a clock 1 % off is no camera: wrong pairing
+                continue
+            res = float(np.max(np.abs(a_l - (a + b * a_v))))
+        else:
+            res = 0.0
+        key = (-int(ok.sum()), res)
+        if best is None or key < best[0]:
+            best = (key, a_v, a_l, shift)
+    if best is None:
+        return tv[:1], tl[:1], "flash spacing does not match the log's; used the first"
+    return best[1], best[2], f"{len(best[1])} flashes paired (index shift {best[3]})"
+
+
 def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
-             bits: np.ndarray | None = None, period: float | None = None) -> SyncResult:
+             bits: np.ndarray | None = None, period: float | None = None,
+             hint_offset: float | None = None) -> SyncResult:
     if bits is None or period is None:
         bits, period = led_pattern()
     on, contrast = _binarise(sig)
@@ -246,9 +283,10 @@ def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
         raise SyncError("no LED sync pattern found in the video")
     if len(t_log_events) == 0:
         raise SyncError("the log has no sync record to match the LED flashes with")
-    n = min(len(events), len(t_log_events))
-    tv = np.array([e[0] for e in events[:n]])
-    tl = np.asarray(t_log_events[:n], dtype=float)
+    tv_all = np.array([e[0] for e in events])
+    tv, tl, pairing = _pair_events(tv_all, np.sort(np.asarray(t_log_events, dtype=float)),
+                                   hint_offset)
+    n = len(tv)
     if n >= 2 and tv[-1] - tv[0] > 1.0:
         b, a = np.polyfit(tv, tl, 1)
         drift = b - 1.0
@@ -256,11 +294,14 @@ def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
     else:
         drift, offset = 0.0, float(np.mean(tl - tv))
     resid = tl - (offset + (1 + drift) * tv)
-    conf = float(min(e[1] for e in events[:n]))
+    score = {e[0]: e[1] for e in events}
+    conf = float(min(score[v] for v in tv))
+    if pairing.startswith("ambiguous"):
+        conf *= 0.5
     return SyncResult("led", float(offset), float(drift), conf, {
         "led_events_video_s": tv.tolist(), "sync_events_log_s": tl.tolist(),
         "residual_s": resid.tolist(), "events_found_video": len(events),
-        "events_in_log": len(t_log_events),
+        "events_in_log": len(t_log_events), "pairing": pairing,
         "pattern": {"bits": bits.astype(int).tolist(), "bit_period_s": period}})
 
 

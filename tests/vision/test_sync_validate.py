@@ -50,6 +50,29 @@ def test_led_sync_measures_clock_drift():
     assert np.max(np.abs(res.to_log(starts_true) - t_log)) < 1 / fps
 
 
+def test_led_sync_pairs_flashes_when_the_camera_missed_one():
+    bits, period = led_pattern()
+    fps = 25.0
+    t = np.arange(0, 30, 1 / fps)
+    seen = np.array([3.0, 21.0])                # video time of the two flashes it saw
+    sig = np.zeros_like(t)
+    for s in seen:
+        k = np.floor((t - s) / period).astype(int)
+        inside = (k >= 0) & (k < len(bits))
+        sig[inside] = 200 * bits[k[inside]]
+    offset = 40.0
+    t_log = np.array([31.0, 3.0 + offset, 21.0 + offset])   # first flash before recording
+    res = sync_led(t, sig, t_log)
+    assert abs(res.offset_s - offset) < 1 / fps
+    assert "shift 1" in res.detail["pairing"]
+    # One flash seen, several logged: ambiguous unless a rough estimate is given.
+    one = np.where(t < 10, sig, 0.0)
+    amb = sync_led(t, one, t_log)
+    assert "ambiguous" in amb.detail["pairing"] and amb.confidence <= 0.5
+    good = sync_led(t, one, t_log, hint_offset=offset + 0.3)
+    assert abs(good.offset_s - offset) < 1 / fps
+
+
 def test_led_auto_search_and_region(clip, tmp_path):
     import dataclasses
 

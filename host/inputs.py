@@ -69,6 +69,7 @@ class KeyboardSource:
     """Stick state driven by key names ("up", "down", "left", "right" or characters)."""
 
     name = "keyboard"
+    reactive = True     # the pilot may send an extra window as soon as the gait changes
 
     def __init__(self) -> None:
         self.forward = 0.0
@@ -120,6 +121,7 @@ class ScriptSource:
     t (s) non-decreasing and starting at or after 0; before the first row the stick is 0."""
 
     name = "script"
+    reactive = True
 
     def __init__(self, rows: Any, source: str = "<script>") -> None:
         a = np.asarray(rows, dtype=float).reshape(-1, 3)
@@ -198,6 +200,7 @@ class GamepadSource:
     has `.read()` returning events with `.ev_type`, `.code`, `.state`."""
 
     name = "gamepad"
+    reactive = True
 
     def __init__(self, devices_factory: Callable[[], Any] | None = None,
                  rescan_s: float = 2.0, deadzone: float = 0.08) -> None:
@@ -278,6 +281,7 @@ class MuxSource:
     pad, and a pad that is plugged in takes over as soon as its stick moves."""
 
     name = "auto"
+    reactive = True
 
     def __init__(self, keyboard: KeyboardSource, gamepad: GamepadSource | None) -> None:
         self.keyboard = keyboard

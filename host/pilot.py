@@ -5,7 +5,8 @@ dimensionless in [-1, 1] (rotation + = clockwise).
 
 Each tick (on a `DeadlineScheduler`): drain the link, read the input source, select the
 gait, integrate the next window from the current shape estimate (`WindowPlanner`), send it
-to start `lead_s` ahead on the robot clock, and log everything. The loop never blocks on
+to start a little ahead on the robot clock (`lead()`: half the measured round trip plus a
+margin, never less than `lead_s`), and log everything. The loop never blocks on
 the network; if the session is lost or another pilot takes over, it stops sending and says
 so. `status()` is what the console shows.
 """
@@ -40,7 +41,7 @@ class PilotStatus:
 class PilotLoop:
     def __init__(self, link: RobotLink, library, robot, source: InputSource,
                  log: PilotLogWriter | None, clock, period_s: float = 0.1,
-                 lead_s: float = 0.04, points: int = 30, takeover: bool = False) -> None:
+                 lead_s: float = 0.02, points: int = 30, takeover: bool = False) -> None:
         self.link = link
         self.library = library
         self.robot = robot
@@ -62,6 +63,9 @@ class PilotLoop:
         self.on_poll = None   # e.g. the console's input handling between ticks
         self.reclaim_after_s = 1.5
         self.sync_every_s: float | None = None   # flash the LED sync pattern periodically
+        self.react_to_input = True                # extra window on a gait change (see below)
+        self._last_early = -1
+        self.early_windows = 0
         self._last_sync: float | None = None
 
     def _event(self, text: str) -> None:
@@ -69,6 +73,15 @@ class PilotLoop:
         del self.status_.events[:-5]
         if self.log is not None:
             self.log.note(text)
+
+    def lead(self) -> float:
+        """How far ahead (s) a new window starts: it must arrive before its first setpoint
+        (half the RTT, plus 15 ms for the robot's receive and tick), at least `lead_s`,
+        at most 0.2 s (a third of the 300 ms horizon must remain after it)."""
+        rtt = self.link.stats.rtt_s
+        if rtt is None:
+            return max(self.lead_s, 0.05)
+        return float(min(max(self.lead_s, 0.5 * rtt + 0.015), 0.2))
 
     def sync(self) -> None:
         """Ask the robot to flash its LED sync pattern and log the moment."""
@@ -121,7 +134,7 @@ class PilotLoop:
                 self.log.gait(gait)
         tel = lk.telemetry
         if lk.state == "granted" and tel is not None and lk.robot_now(now) is not None:
-            t_start = lk.robot_now(now) + self.lead_s
+            t_start = lk.robot_now(now) + self.lead()
             cmd = np.asarray(tel.shape_commanded, dtype=float)
             plan = self.planner.next_window(gait, t_start, cmd, tel.t_robot)
             plan.seq = lk.send_window(plan.start, plan.period, plan.shapes)
@@ -142,9 +155,20 @@ class PilotLoop:
             st.skipped += tick.skipped
         return st
 
+    def _gait_changed(self, now: float) -> bool:
+        """Has a reactive input (keyboard, pad, script) moved into another gait's cell?"""
+        if not getattr(self.source, "reactive", False):
+            return False
+        st = self.source.read(now - self.scheduler.t0)
+        return str(self.library.select(st.forward, st.rotation)) != self.status_.gait
+
     def wait_polling(self) -> Tick:
         """Wait for the next deadline, draining the link every `poll_s` meanwhile (as a
-        receive thread would), so RTT and telemetry age are not quantised to 100 ms."""
+        receive thread would), so RTT and telemetry age are not quantised to 100 ms.
+
+        When a reactive input switches gait between ticks, return at once for an extra
+        window (at most one per period), so a stick change reaches the fins without
+        waiting up to 100 ms for the next tick; the 10 Hz grid itself is unchanged."""
         deadline = self.scheduler.next_deadline()
         while True:
             now = self.clock.now()
@@ -154,6 +178,12 @@ class PilotLoop:
             self.link.poll()
             if self.on_poll is not None:
                 self.on_poll()
+            now = self.clock.now()
+            if (self.react_to_input and self._last_early != self.scheduler.k
+                    and self._gait_changed(now)):
+                self._last_early = self.scheduler.k
+                self.early_windows += 1
+                return Tick(self.scheduler.k, now, now, 0.0, 0)
         return self.scheduler.wait()
 
     def run(self, until: float | None = None, stop=None) -> None:

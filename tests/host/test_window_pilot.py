@@ -108,3 +108,26 @@ def test_killed_pilot_leaves_a_readable_log(tmp_path):
     lg = read_pilot_log(log)
     assert len(lg.telemetry["t"]) >= 10 and len(lg.window["t"]) >= 8
     assert np.all(np.diff(lg.telemetry["t"]) >= 0)
+
+
+def test_a_gait_change_between_ticks_sends_a_window_at_once(robot, lib):
+    from amoebot.host.emulator import Emulator
+    from amoebot.host.inputs import KeyboardSource
+    from amoebot.host.pilot import PilotLoop
+    from amoebot.host.session import LockstepSim
+
+    emu = Emulator(robot, (3.0, 2.0))
+    sim = LockstepSim(emu)
+    kb = KeyboardSource()
+    loop = PilotLoop(sim.link(), lib, robot, kb, None, sim.clock)
+    loop.run(until=3.0)
+    sent = loop.link.stats.windows_sent
+    kb.key("w")
+    sim.clock.sleep(0.001)
+    tick = loop.wait_polling()
+    assert tick.now - 3.0 <= loop.poll_s + 0.002     # not the next 100 ms tick
+    loop.step(tick)
+    assert loop.status_.gait == "forward" and loop.link.stats.windows_sent == sent + 1
+    assert loop.early_windows == 1
+    # the grid is unchanged: the next regular tick is still at 3.1 s
+    assert loop.wait_polling().deadline == pytest.approx(3.1)

@@ -332,3 +332,20 @@ def test_real_time_pilot_through_the_fault_relay(robot, lib):
     with srv.lock:
         shape = np.array(emu.record.shape)
     assert np.ptp(shape[:, 0]) > 0.1     # the fins swam despite the loss
+
+
+def test_robot_bumps_a_wall_and_swims_off_again(robot, lib, table):
+    W, H = 3.0, 2.0
+    emu = Emulator(robot, (W, H), g0=np.array([W - 0.4, 1.0, 0.0]), table=table)
+    sim = LockstepSim(emu)
+    kb = KeyboardSource()
+    kb.key("w")                                   # forward: toward the x = W wall
+    loop = PilotLoop(sim.link(), lib, robot, kb, None, sim.clock)
+    loop.run(until=40.0)
+    assert emu.contacts >= 1
+    hull = emu.tank.world_hull(emu.pose)
+    assert hull[:, 0].max() <= W + 1e-9           # never through the wall
+    x_at_wall = emu.pose[0]
+    kb.key("x")                                   # backward: away from it
+    loop.run(until=80.0)
+    assert emu.pose[0] < x_at_wall - 0.2

@@ -59,7 +59,7 @@ def _clean(v: Any) -> Any:
     """numpy scalars/arrays -> plain JSON values (floats rounded to 9 significant digits)."""
     if isinstance(v, np.ndarray):
         if v.dtype.kind == "f":   # whole arrays at once: rounding per element is slow
-            a = np.round(v.astype(float), 9)
+            a = np.round(v.astype(float), 7)   # 0.1 µrad, 0.1 µm: below the wire LSB
             return a.tolist() if np.all(np.isfinite(a)) else _clean(a.tolist())
         return _clean(v.tolist())
     if isinstance(v, list | tuple):

@@ -158,7 +158,7 @@ def joystick_map(view: ConsoleView, cols: int = 25, rows: int = 13) -> Text:
     return text
 
 
-def _bar(v: float, lo: float, hi: float, width: int = 20) -> str:
+def _bar(v: float, lo: float, hi: float, width: int = 12) -> str:
     u = float(np.clip((v - lo) / (hi - lo), 0, 1))
     k = int(round(u * (width - 1)))
     return "[" + "".join("█" if i == k else "·" for i in range(width)) + "]"
@@ -171,7 +171,7 @@ def render(view: ConsoleView) -> Group:
     gait = Text()
     gait.append("GAIT ", style="bold")
     gait.append(f" {view.gait} ", style="bold black on yellow")
-    gait.append(f"   stick forward {view.stick[0]:+.2f}  rotation {view.stick[1]:+.2f} (cw +)")
+    gait.append(f"\nstick forward {view.stick[0]:+.2f}  rotation {view.stick[1]:+.2f} (cw +)")
     gait.append(f"\ninput: {view.input_message}")
 
     shape = Table.grid(padding=(0, 1))
@@ -182,7 +182,7 @@ def render(view: ConsoleView) -> Group:
             shape.add_row(n, "—", f"{lo:.3f}..{hi:.3f} {u}")
             continue
         v = float(view.shape[k])
-        shape.add_row(n, f"{v:7.3f} {u}", _bar(v, lo, hi), f"{lo:.3f}..{hi:.3f}")
+        shape.add_row(n, f"{v:6.3f} {u}", _bar(v, lo, hi), f"{lo:.2f}..{hi:.2f}")
 
     link = Text()
     if view.link_lost:

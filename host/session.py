@@ -72,7 +72,7 @@ def console_view(pilot: PilotLoop, robot, log_path: str | None,
         battery_V=None if tel is None else tel.battery_V,
         flags=() if tel is None else tuple(tel.flags), log_path=log_path,
         events=list(st.events), window_seq=st.window_seq, compute_ms=1000 * st.compute_s,
-        robot=robot.name if len(robot.name) < 40 else robot.name[:39] + "…",
+        robot=robot.name if len(robot.name) < 30 else robot.name[:29] + "…",
         sim_pose=sim_pose, lateness_ms=1000 * st.lateness_s, skipped=st.skipped,
     )
 

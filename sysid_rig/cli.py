@@ -100,7 +100,7 @@ def sim_loadcell(port, host, coeffs_file, seed, primitive, sensor, rate, duratio
     geom = _geometry(fin_root, thrust_axis, lateral_axis, flip_thrust, flip_lateral)
     clock = WallClock()
     bench = SimBench(robot, geom, _coeffs(coeffs_file, robot), SensorModel.preset(sensor),
-                     clock, rate, seed)
+                     clock, rate, seed, r0=prim.start_shape(prim.directions[0]))
     fin = SimulatedFin(bench)
     try:
         server = RdtServer(bench.ft, clock, rate, host=host, port=port)
@@ -191,12 +191,12 @@ def record(primitive, trials, out, loadcell, sim, fast, coeffs_file, sensor, see
     if fast:
         clock = VirtualClock()
         bench = SimBench(robot, geom, _coeffs(coeffs_file, robot), SensorModel.preset(sensor),
-                         clock, prim.sample_rate_hz, seed)
+                         clock, prim.sample_rate_hz, seed, r0=prim.start_shape(prim.directions[0]))
         lc = SimLoadCell(bench)
     else:
         clock = WallClock()
         bench = SimBench(robot, geom, _coeffs(coeffs_file, robot), SensorModel.preset(sensor),
-                         clock, prim.sample_rate_hz, seed)
+                         clock, prim.sample_rate_hz, seed, r0=prim.start_shape(prim.directions[0]))
         # the simulated sensor as a real RDT server on loopback, read by the Net F/T driver
         server = RdtServer(bench.ft, clock, prim.sample_rate_hz).start()
         lc = NetFTLoadCell("127.0.0.1", server.port, rate_hz=prim.sample_rate_hz)

@@ -128,8 +128,9 @@ def record_session(
             write_session_meta(out, meta)
             if entry["status"] != "complete":
                 loadcell.close()
+                where = out / entry["file"] if entry.get("file") else out
                 raise RecordError(
-                    f"{out / entry['file']}: trial {i} ({direction}) incomplete: {entry['reason']}"
+                    f"{where}: trial {i} ({direction}) incomplete: {entry['reason']}"
                 )
     loadcell.close()
     return meta
@@ -213,7 +214,8 @@ def simulate_session(
     """A whole session on the simulated rig in virtual time (fast, deterministic)."""
     geometry = geometry or RigGeometry()
     clock = VirtualClock()
-    bench = SimBench(robot, geometry, coeffs, sensor, clock, prim.sample_rate_hz, seed)
+    bench = SimBench(robot, geometry, coeffs, sensor, clock, prim.sample_rate_hz, seed,
+                     r0=prim.start_shape(prim.directions[0]))
     return record_session(
         out, prim, SimLoadCell(bench), SimulatedFin(bench), robot=robot, geometry=geometry,
         clock=clock, trials_per_direction=trials_per_direction, progress=progress,

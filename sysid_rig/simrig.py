@@ -136,6 +136,7 @@ class SimBench:
         rate_hz: float = 1000.0,
         seed: int = 0,
         tail_s: float = 1.5,
+        r0: np.ndarray | None = None,
     ) -> None:
         self.robot, self.geometry, self.coeffs, self.sensor = robot, geometry, coeffs, sensor
         self.clock, self.rate_hz, self.tail_s = clock, float(rate_hz), tail_s
@@ -147,8 +148,10 @@ class SimBench:
         self.lock = threading.Lock()
         w = 2 * np.pi * sensor.resonance_hz
         self._res = signal.bilinear([w * w], [1.0, 2 * sensor.resonance_zeta * w, w * w], rate_hz)
-        # the shape the fin actually has: (t_clock_start, fn(local t)); starts at rest
-        r0 = robot.r_min + 0.5 * (robot.r_max - robot.r_min)
+        # the shape the fin actually has: (t_clock_start, fn(local t)); starts at rest at r0
+        if r0 is None:
+            r0 = robot.r_min + 0.5 * (robot.r_max - robot.r_min)
+        r0 = np.asarray(r0, dtype=float)
         self._motion: tuple[float, ShapeFn] = (0.0, ShapePath(np.r_[0.0, 1.0],
                                                               np.r_[r0[0], r0[0]],
                                                               np.r_[r0[2], r0[2]]).evaluate)

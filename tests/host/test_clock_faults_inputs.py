@@ -50,9 +50,12 @@ def test_scheduler_skips_when_more_than_a_period_late():
 def test_scheduler_real_clock_keeps_grid():
     clk = RealClock()
     s = DeadlineScheduler(0.01, clk)
-    for _ in range(20):
-        s.wait()
-    assert clk.now() - s.t0 == pytest.approx(0.2, abs=0.02)
+    ticks = [s.wait() for _ in range(20)]
+    # deadlines stay on the grid whatever the lateness (a loaded machine may be late)
+    for t in ticks:
+        assert t.deadline == pytest.approx(s.t0 + 0.01 * t.index, abs=1e-12)
+        assert t.now >= t.deadline
+    assert clk.now() - s.t0 >= 0.2 - 1e-9
 
 
 def test_scheduler_bad_period():

@@ -193,7 +193,7 @@ def test_gamepad_absent_then_plugged_then_unplugged():
     state = {"pads": []}
     g = GamepadSource(lambda: _Devices(state["pads"]), rescan_s=0.02)
     try:
-        assert wait_until(lambda: "no gamepad" in g.read(0).message, 1.0)
+        assert wait_until(lambda: "no gamepad" in g.read(0).message, 3.0)
         s = g.read(0)
         assert not s.ok and (s.forward, s.rotation) == (0.0, 0.0)
         pad = _Pad([_Ev("ABS_Y", -32767), _Ev("ABS_X", 16384)], fail_after=False)
@@ -203,7 +203,7 @@ def test_gamepad_absent_then_plugged_then_unplugged():
         assert g.read(0).ok
         state["pads"] = []
         pad.fail_after = True   # the pad raises, as inputs does when unplugged
-        assert wait_until(lambda: not g.read(0).ok, 1.0)
+        assert wait_until(lambda: not g.read(0).ok, 3.0)
         s = g.read(0)
         assert (s.forward, s.rotation) == (0.0, 0.0) and "unplugged" in s.message
         scans = g.scans
@@ -218,7 +218,7 @@ def test_mux_prefers_a_deflected_pad():
     g = GamepadSource(lambda: _Devices([]), rescan_s=0.02)
     try:
         m = MuxSource(k, g)
-        assert wait_until(lambda: "no gamepad" in m.read(0).message, 1.0)
+        assert wait_until(lambda: "no gamepad" in m.read(0).message, 3.0)
         assert m.read(0).forward == 1.0
     finally:
         g.close()

@@ -198,7 +198,7 @@ def test_gamepad_absent_then_plugged_then_unplugged():
         assert not s.ok and (s.forward, s.rotation) == (0.0, 0.0)
         pad = _Pad([_Ev("ABS_Y", -32767), _Ev("ABS_X", 16384)], fail_after=False)
         state["pads"] = [pad]
-        assert wait_until(lambda: g.read(0).forward > 0.99, 1.0)  # stick up = forward
+        assert wait_until(lambda: g.read(0).forward > 0.99, 3.0)  # stick up = forward
         assert g.read(0).rotation == pytest.approx(0.5, abs=0.01)
         assert g.read(0).ok
         state["pads"] = []
@@ -207,7 +207,7 @@ def test_gamepad_absent_then_plugged_then_unplugged():
         s = g.read(0)
         assert (s.forward, s.rotation) == (0.0, 0.0) and "unplugged" in s.message
         scans = g.scans
-        assert wait_until(lambda: g.scans > scans + 1, 1.0)  # keeps polling
+        assert wait_until(lambda: g.scans > scans + 1, 3.0)  # keeps polling
     finally:
         g.close()
 

@@ -178,13 +178,14 @@ class Renderer:
         disc = np.column_stack([0.14 * np.cos(ang), 0.10 * np.sin(ang)]) + xy
         _poly(img, self.cam, disc, 0.15, HAND_BGR)
 
-    def frame(self, poses: np.ndarray, shapes: np.ndarray, led: bool, glare: bool,
+    def frame(self, poses: np.ndarray, shapes: np.ndarray, led: np.ndarray, glare: bool,
               hand: bool, rng: np.random.Generator) -> np.ndarray:
-        """One frame: the average of the sub-frame poses (n, 3) over the exposure."""
+        """One frame: the average of the sub-frames (poses (n, 3), shapes (n, 3), LED
+        states (n,)) over the exposure, so motion and LED edges blur as in a camera."""
         acc = np.zeros(self.background.shape, np.float32)
-        for g, r in zip(poses, shapes, strict=True):
+        for g, r, on in zip(poses, shapes, np.broadcast_to(led, len(poses)), strict=True):
             img = self.background.copy()
-            self.draw_robot(img, g, r, led, glare)
+            self.draw_robot(img, g, r, bool(on), glare)
             if hand:
                 self.draw_hand(img, g[:2])
             acc += img
@@ -250,9 +251,8 @@ def render_video(truth: Any, out: str | Path, robot: Robot, layout: TankMarkers,
         with progress_bar("render", n, enabled=progress) as advance:
             for i in range(n):
                 ts = np.clip(t_frames[i] + offs, truth["t"][0], truth["t"][-1])
-                poses, shapes, _ = interpolate_truth(truth, ts)
-                _, _, led = interpolate_truth(truth, np.array([t_frames[i]]))
-                writer.write(renderer.frame(poses, shapes, bool(led[0]), bool(glare[i]),
+                poses, shapes, led = interpolate_truth(truth, ts)
+                writer.write(renderer.frame(poses, shapes, led, bool(glare[i]),
                                             bool(hand[i]), rng))
                 advance()
     finally:

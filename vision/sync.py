@@ -7,8 +7,9 @@ Methods, in order of preference:
 1. LED: the firmware flashes the `[led_sync]` pattern of `shared/protocol.toml` (bits,
    bit_period_s) when the pilot logs a `sync` record. The LED's brightness is sampled per
    frame (at the deck LED's body-frame position from the marker file, following the
-   track; or in a given image region; or, with neither, at the deck pixel whose red
-   excess varies most), binarised, and matched against the pattern by normalised
+   track; or in a given image region; or, with neither, at the deck pixel whose on/off
+   sequence best matches the pattern), scaled between its off and on levels, and
+   matched against the pattern as seen through the (estimated) exposure by normalised
    correlation over candidate start times; the centre of the best plateau is the start.
    One event gives the offset, two or more also the drift. The offset includes the
    pilot-to-LED latency (link + firmware tick), a few tens of ms.
@@ -166,8 +167,9 @@ def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, in
 
 
 def _binarise(sig: np.ndarray) -> tuple[np.ndarray, float]:
-    """Otsu's threshold (the LED may be on in only a few % of the frames); returns the
-    binary signal and the contrast between the two classes' means (grey levels)."""
+    """Otsu's split into off/on classes (the LED may be on in only a few % of the
+    frames); returns the signal scaled by the two classes' means and their contrast
+    (grey levels)."""
     x = np.sort(np.asarray(sig, dtype=float))
     n = len(x)
     if n < 4 or x[-1] - x[0] < 1e-9:
@@ -178,15 +180,36 @@ def _binarise(sig: np.ndarray) -> tuple[np.ndarray, float]:
     m1 = (c[-1] - c[:-1]) / (n - k)
     between = k * (n - k) * (m1 - m0) ** 2
     j = int(np.argmax(between))
-    thr = 0.5 * (x[j] + x[j + 1])
-    return (np.asarray(sig) > thr).astype(float), float(m1[j] - m0[j])
+    # Scaled to 0 (off) .. 1 (on) rather than thresholded: a frame whose exposure spans a
+    # bit edge is partly lit, and that fraction still carries timing information.
+    level = (np.asarray(sig, dtype=float) - m0[j]) / max(m1[j] - m0[j], 1e-9)
+    return np.clip(level, 0.0, 1.0), float(m1[j] - m0[j])
+
+
+def _lit_fraction(tau: np.ndarray, bits: np.ndarray, period: float, exposure: float
+                  ) -> np.ndarray:
+    """Fraction of an exposure of `exposure` s centred at tau (s after the pattern start)
+    during which the LED is on (exposure 0: the state at tau)."""
+    if exposure <= 0:
+        k = np.floor(tau / period).astype(int)
+        inside = (k >= 0) & (k < len(bits))
+        return np.where(inside, bits[np.clip(k, 0, len(bits) - 1)], 0.0)
+    # F(tau) = on-time in [0, tau]: piecewise linear through the cumulative bits.
+    knots = np.arange(len(bits) + 1) * period
+    cum = np.concatenate([[0.0], np.cumsum(bits) * period])
+
+    def F(x: np.ndarray) -> np.ndarray:
+        return np.interp(x, knots, cum, left=0.0, right=cum[-1])
+
+    return (F(tau + exposure / 2) - F(tau - exposure / 2)) / exposure
 
 
 def find_pattern(t: np.ndarray, on: np.ndarray, bits: np.ndarray, period: float,
-                 step: float = 0.001, min_score: float = 0.8, max_events: int = 50
-                 ) -> list[tuple[float, float]]:
-    """Start times (video s) of the pattern in the binary LED signal, with their scores
-    (Pearson correlation of the frames inside the pattern with the pattern), best first."""
+                 step: float = 0.001, min_score: float = 0.8, max_events: int = 50,
+                 exposure: float = 0.0) -> list[tuple[float, float]]:
+    """Start times (video s) of the pattern in the LED signal (0 off .. 1 on), with their
+    scores (Pearson correlation of the frames inside the pattern with the pattern as seen
+    through an exposure of `exposure` s), best first."""
     T = len(bits) * period
     dt = float(np.median(np.diff(t)))
     cands = np.arange(t[0] - 0.5 * dt, t[-1] - T + dt, step)
@@ -202,7 +225,7 @@ def find_pattern(t: np.ndarray, on: np.ndarray, bits: np.ndarray, period: float,
         idx = np.minimum(idx, len(t) - 1)
         tau = t[idx] - cs[:, None]
         valid &= (tau >= 0) & (tau < T)
-        tmpl = bits[np.clip((tau / period).astype(int), 0, len(bits) - 1)]
+        tmpl = _lit_fraction(tau, bits, period, exposure)
         x = np.where(valid, on[idx], 0.0)
         y = np.where(valid, tmpl, 0.0)
         n = valid.sum(axis=1)
@@ -278,7 +301,15 @@ def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
     if contrast < 10:
         raise SyncError(f"the LED signal hardly changes (contrast {contrast:.1f} grey levels): "
                         "LED not in view, region wrong, or no sync flash in this video")
-    events = sorted(find_pattern(t, on, bits, period))
+    # The exposure time is unknown: try a few fractions of the frame interval and keep the
+    # one that explains the partly lit frames at bit edges best.
+    dt = float(np.median(np.diff(t)))
+    events, exposure = [], 0.0
+    for e in (0.0, 0.25 * dt, 0.5 * dt, 0.75 * dt, dt):
+        ev = find_pattern(t, on, bits, period, exposure=e)
+        if ev and (not events or max(x[1] for x in ev) > max(x[1] for x in events) + 1e-6):
+            events, exposure = ev, e
+    events = sorted(events)
     if not events:
         raise SyncError("no LED sync pattern found in the video")
     if len(t_log_events) == 0:
@@ -302,6 +333,7 @@ def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
         "led_events_video_s": tv.tolist(), "sync_events_log_s": tl.tolist(),
         "residual_s": resid.tolist(), "events_found_video": len(events),
         "events_in_log": len(t_log_events), "pairing": pairing,
+        "exposure_s": exposure,
         "pattern": {"bits": bits.astype(int).tolist(), "bit_period_s": period}})
 
 

@@ -129,6 +129,10 @@ def track_video(video: str, cal: Calibration, out: str | Path, settings: FilterS
 
     rm = cal.layout.robot
     det = MarkerDetector(cal.layout.dictionary, [rm.id])
+    # Full-frame searches on large frames alternate with ArUco3's faster pyramid search
+    # (opencv_contrib #3151); the window search always uses the standard detector.
+    big = cal.size[0] * cal.size[1] > 1_500_000
+    det_fast = MarkerDetector(cal.layout.dictionary, [rm.id], aruco3=True) if big else det
     st = TrackStats()
     ts: list[float] = []
     zs: list[np.ndarray] = []
@@ -155,7 +159,7 @@ def track_video(video: str, cal: Calibration, out: str | Path, settings: FilterS
                     found = det.detect(frame, _roi(cal, guess, lost))
                     st.roi_hits += bool(found)
                 if not found:
-                    found = det.detect(frame)
+                    found = (det_fast if st.full_frame % 2 == 0 else det).detect(frame)
                     st.full_frame += 1
                 t2 = time.perf_counter()
                 st.seconds["detect"] += t2 - t1

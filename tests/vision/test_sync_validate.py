@@ -29,6 +29,8 @@ def test_led_sync_within_one_frame(clip):
     res = sync_led(t, sig, log.sync["t"])
     assert res.method == "led"
     assert abs(res.offset_s - expected_offset(clip)) <= 1 / clip.fps
+    # Partly lit frames at bit edges carry sub-frame timing.
+    assert abs(res.offset_s - expected_offset(clip)) <= 0.5 / clip.fps
     assert abs(res.drift) < 1e-3          # two flashes: the drift is measured (and is 0)
     assert len(res.detail["led_events_video_s"]) == 2
     assert res.confidence > 0.9

@@ -275,8 +275,9 @@ def _xcorr(track_obj, log, robot):
 @click.option("--method", type=click.Choice(["auto", "led", "xcorr"]), default="auto",
               show_default=True)
 @click.option("--offset", type=float, help="Manual override: t_log - t_video (s).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
 def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str | None,
-         led_region: str | None, method: str, offset: float | None) -> None:
+         led_region: str | None, method: str, offset: float | None, quiet: bool) -> None:
     """Find the offset (and drift) from video time to pilot-log time."""
     from amoebot.shared.clikit import robot_from_context
     from amoebot.shared.pilot_log import read_pilot_log
@@ -292,7 +293,8 @@ def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str |
             if led_region else None
         cal = _calibration_for(tr, calib_path) if region is None else None
         try:
-            t, sig, how = led_signal(video, tr, cal, region)  # type: ignore[arg-type]
+            t, sig, how = led_signal(video, tr, cal, region,  # type: ignore[arg-type]
+                                     progress=not quiet)
             res = sync_led(t, sig, log.sync["t"])
             if res.detail["pairing"].startswith("ambiguous"):
                 # One flash, several sync records: let the motion say which one it was.

@@ -142,7 +142,12 @@ def summary_plot(track: Any, log: Any, sync: Any, tank_m: tuple[float, float], o
     colours = gait_colours(list(set(names) | set(log.gait["gait"])))
     rgb = {k: (v[2] / 255, v[1] / 255, v[0] / 255) for k, v in colours.items()}
     x, y, th = track["x"], track["y"], track["theta"]
-    fig, ax = plt.subplots(figsize=(8, 8 * tank_m[1] / tank_m[0] + 0.8))
+    # Zoom on the path (the AmoeBot is slow: a run may cover only centimetres).
+    pad = max(0.05, 0.2 * max(np.ptp(x), np.ptp(y)))
+    xlim = (max(x.min() - pad, -0.05), min(x.max() + pad, tank_m[0] + 0.05))
+    ylim = (max(y.min() - pad, -0.05), min(y.max() + pad, tank_m[1] + 0.05))
+    aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
+    fig, ax = plt.subplots(figsize=(9, float(np.clip(7 * aspect + 1.2, 3.0, 10.0))))
     ax.add_patch(plt.Rectangle((0, 0), tank_m[0], tank_m[1], fill=False, color="0.3"))
     seg = np.stack([np.column_stack([x[:-1], y[:-1]]), np.column_stack([x[1:], y[1:]])], 1)
     ax.add_collection(LineCollection(seg, colors=[rgb.get(g, (0.5, 0.5, 0.5))
@@ -155,10 +160,8 @@ def summary_plot(track: Any, log: Any, sync: Any, tank_m: tuple[float, float], o
     for g in [g for g in GAIT_ORDER if g in names] + [g for g in names if g not in GAIT_ORDER]:
         ax.plot([], [], color=rgb[g], lw=3, label=g)
     ax.set_aspect("equal")
-    # Zoom on the path (the AmoeBot is slow: a run may cover only centimetres).
-    pad = max(0.05, 0.2 * max(np.ptp(x), np.ptp(y)))
-    ax.set_xlim(max(x.min() - pad, -0.05), min(x.max() + pad, tank_m[0] + 0.05))
-    ax.set_ylim(max(y.min() - pad, -0.05), min(y.max() + pad, tank_m[1] + 0.05))
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
     ax.set_xlabel("x (m, tank frame)")
     ax.set_ylabel("y (m)")
     dur = track["t"][-1] - track["t"][0]

@@ -48,6 +48,16 @@ def main() -> None:
               f"{1000 * np.sqrt(np.mean((tr['x'] - gx) ** 2 + (tr['y'] - gy) ** 2)):.2f} mm")
         sh(*amoebot, "vision", "sync", str(p / "clip.avi"), "--track", str(p / "track.csv"),
            "--log", str(p / "pilot.jsonl"), "--out", str(p / "sync.json"))
+        import json
+
+        from amoebot.shared.pilot_log import read_pilot_log
+        from amoebot.vision.logtime import robot_to_host_offset
+
+        # The emulator's truth runs on the robot clock; the log maps it to host time.
+        expect = 0.5 + robot_to_host_offset(read_pilot_log(p / "pilot.jsonl"))
+        got = json.loads((p / "sync.json").read_text())["offset_s"]
+        print(f"sync offset {got:.4f} s, expected {expect:.4f} s (robot clock = truth clock "
+              f"+ telemetry latency): error {1000 * (got - expect):+.1f} ms")
         sh(*amoebot, "vision", "validate", "--track", str(p / "track.csv"), "--log",
            str(p / "pilot.jsonl"), "--gaits",
            str(Path(__file__).resolve().parents[1] / "shared" / "data" / "gaits.amoebot"),

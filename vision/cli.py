@@ -9,8 +9,6 @@ from pathlib import Path
 
 import click
 
-from amoebot.shared.errors import AmoebotError
-
 
 def _floats(text: str, n: int | None, what: str, unit: str) -> tuple[float, ...]:
     try:
@@ -436,6 +434,3 @@ def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | N
     Console().print(t)
     click.echo(f"model driven by the {used}; wrote {out / 'validation.csv'} and "
                f"{out / 'validation.png'}")
-
-
-__all__ = ["AmoebotError", "vision"]

@@ -194,7 +194,7 @@ def parse_tank_markers(data: Any, src: str) -> TankMarkers:
 
 
 def default_layout(tank_m: tuple[float, float], corner_size: float = 0.10,
-                   robot_size: float = 0.06, robot_height: float = 0.04,
+                   robot_size: float = 0.08, robot_height: float = 0.04,
                    dictionary: str = "DICT_4X4_50", corner_ids: tuple[int, ...] = (0, 1, 2, 3),
                    robot_id: int = 10, margin: float = 0.0) -> TankMarkers:
     """Four corner markers centred `margin` (m) outside the tank corners (on the rim)."""

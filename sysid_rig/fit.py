@@ -38,7 +38,7 @@ class FitOptions:
     constraints: tuple[str, ...] = ()
     rows: tuple[str, ...] = ("thrust", "lateral")
     cutoff_hz: float | None = None  # None: min(20 Hz, 0.2 fs), lowered below a resonance
-    shape_cutoff_hz: float | None = None  # None: = cutoff
+    shape_cutoff_hz: float | None = None  # None: min(50 Hz, 0.2 fs)
     order: int = 4
     window_s: tuple[float, float] | None = None  # trial-local window kept for the fit
     lag_s: float | None = None  # None: search; else force time = shape time + lag
@@ -138,6 +138,9 @@ def prepare_trial(trial: Trial, geometry: RigGeometry, opts: FitOptions, grid: n
     _check_finite(trial, ["t", "t_sensor", *used, *shape_cols] if np.isfinite(
         d["t_sensor"]).any() else ["t", *used, *shape_cols])
     o, t_force, _ = sensor_grid(trial)
+    # put this trial's grid on its own sample instants (a fraction of a sample away from the
+    # common grid): the forces are then taken as sampled, never interpolated
+    grid = grid + (t_force[0] - grid[0]) % (1.0 / fs)
     raw = np.column_stack([d[c] for c in CHANNELS])[o] - trial.tare
     raw = np.nan_to_num(raw)  # channels the sensor lacks (serial cells) are not used
     body = geometry.sensor_to_body(raw)
@@ -218,7 +221,9 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     t_end = min(float(np.max(t.data["t"])) for t in trials)
     grid = np.arange(0.0, t_end, 1.0 / fs)
     f_c0 = opts.cutoff_hz or default_cutoff(fs)
-    f_sh = opts.shape_cutoff_hz or default_cutoff(fs)
+    # the shape only needs its measurement noise removed before differentiation; a higher
+    # cut-off than the forces' keeps R(filtered shape) close to filtered R(shape)
+    f_sh = opts.shape_cutoff_hz or float(min(50.0, 0.2 * fs))
     prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh) for t in trials]
     # Keep the part of the trials where the fin moves, with margins for the filters' tails
     # and the mount's ring: outside it R = 0 and the forces hold noise only.
@@ -342,27 +347,19 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         if ring is not None and opts.mount == "cutoff" and opts.cutoff_hz is None:
             mount = ring
             f_c = min(f_c, 0.5 * ring.f0_hz)
-    # Clock alignment on a few trials (directions alternate, so both are in): the lag is
-    # one number; the full regressor is then built once, at that lag.
+    # Clock alignment on every trial (the lag is one number, but m_x is sensitive to a
+    # tenth of a millisecond of it), then the regressor again at that lag.
     lag = opts.lag_s or 0.0
     if opts.lag_s is None:
-        sub = list(range(min(len(trials), 4)))
-        obs_sub = [obs[i] for i in sub]
-        R_sub = regress([prepared[i] for i in sub])
+        R0 = regress(prepared)
         lap("regressor")
-        lag = search_lag(f_c, R_sub, obs_sub)
+        lag = search_lag(f_c, R0, obs)
+        if ring is not None and opts.mount == "model":
+            # once more with the mount's ring in the model (the ring shifts the phase)
+            _, R0h = mount_model(ring, R0, obs)
+            lag = search_lag(f_c, R0h, obs)
+        del R0
         lap("align")
-        for _ in range(2 if ring is not None and opts.mount == "model" else 0):
-            # again with the mount's ring in the model, at the shapes of the current lag
-            R_sub = regress([cropped(prepare_trial(trials[i], geom, opts, full_grid, fs, f_sh,
-                                                   lag)) for i in sub])
-            lap("regressor")
-            _, R_sub_h = mount_model(ring, R_sub, obs_sub)
-            d_lag = search_lag(f_c, R_sub_h, obs_sub)
-            lap("align")
-            lag += d_lag
-            if abs(d_lag) < 0.05 / fs:
-                break
     if lag != 0.0:
         prepared = [cropped(prepare_trial(t, geom, opts, full_grid, fs, f_sh, lag))
                     for t in trials]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import textwrap
 
 import pytest
@@ -77,6 +78,8 @@ def sessions(tmp_path_factory, robot, thesis_prim):
                 "other_clean": (OTHER, SensorModel.preset("noiseless"), 3),
                 "thesis_noisy": (robot.coeffs(), SensorModel.preset("realistic"), 10),
                 "other_noisy": (OTHER, SensorModel.preset("realistic"), 10),
+                "thesis_noise_only": (robot.coeffs(), dataclasses.replace(
+                    SensorModel.preset("realistic"), resonance_gain=0.0), 6),
             }[name]
             simulate_session(out, thesis_prim, robot, coeffs, sensor, trials_per_direction=n,
                              seed=7)

@@ -108,7 +108,8 @@ def fig_4_7(fit: FitResult, out: str | Path, direction: str = "forward") -> Path
             ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time in trial [s]")
-    fig.suptitle(f"Fig. 4.7 - trendlines ({direction}); filter {fit.quality['filter']['cutoff_hz']:.3g}"
+    f_c = fit.quality["filter"]["cutoff_hz"]
+    fig.suptitle(f"Fig. 4.7 - trendlines ({direction}); filter {f_c:.3g}"
                  f" Hz, lag {1000 * fit.quality['lag_s']:.2f} ms")
     fig.tight_layout()
     return _savefig(fig, Path(out))

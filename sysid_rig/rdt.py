@@ -26,7 +26,9 @@ REQUEST = struct.Struct("!HHI")
 RECORD = struct.Struct("!IIIiiiiii")
 RECORD_SIZE = RECORD.size  # 36
 # numpy view of a record stream: three unsigned words then six signed counts.
-RECORD_DTYPE = np.dtype([("rdt_seq", ">u4"), ("ft_seq", ">u4"), ("status", ">u4"), ("ft", ">i4", 6)])
+RECORD_DTYPE = np.dtype(
+    [("rdt_seq", ">u4"), ("ft_seq", ">u4"), ("status", ">u4"), ("ft", ">i4", 6)]
+)
 assert RECORD_DTYPE.itemsize == RECORD_SIZE
 
 INT32_MAX = 2**31 - 1
@@ -73,7 +75,9 @@ def to_counts(ft: np.ndarray, counts_per_force: float, counts_per_torque: float)
     return np.clip(c, -INT32_MAX - 1, INT32_MAX).astype(np.int32)
 
 
-def from_counts(counts: np.ndarray, counts_per_force: float, counts_per_torque: float) -> np.ndarray:
+def from_counts(
+    counts: np.ndarray, counts_per_force: float, counts_per_torque: float
+) -> np.ndarray:
     scale = np.array([counts_per_force] * 3 + [counts_per_torque] * 3)
     return np.asarray(counts, dtype=float) / scale
 

@@ -11,6 +11,7 @@ remaining trials.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +62,8 @@ def _prepare_resume(out: Path, prim: Primitive) -> dict[str, Any]:
         )
     for part in sorted(out.glob("trial_*.part.csv")):
         with open(part, "a", encoding="utf-8") as f:
-            f.write('\n# end: {"status": "incomplete", "reason": "interrupted (process killed)"}\n')
+            end = {"status": "incomplete", "reason": "interrupted (process killed)"}
+            f.write(f"\n# end: {json.dumps(end)}\n")
         final = part.with_name(part.name.replace(".part.csv", ".incomplete.csv"))
         part.replace(final)
         t = read_trial(final)
@@ -113,7 +115,8 @@ def record_session(
     loadcell.clock = clock_
     loadcell.start()
     bar = Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+        TextColumn("[bold]{task.description}"), BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
         TimeRemainingColumn(), disable=not progress, transient=False,
     )
     with bar:

@@ -160,7 +160,9 @@ def read_trial(path: str | Path) -> Trial:
         raise FileFormatError(f"{p}: cannot read trial ({exc.strerror})") from None
     lines = text.split("\n")
     if not lines or lines[0].strip() != TRIAL_MAGIC:
-        raise FileFormatError(f"{p}: not an amoebot rig trial (first line must be {TRIAL_MAGIC!r})")
+        raise FileFormatError(
+            f"{p}: not an amoebot rig trial (first line must be {TRIAL_MAGIC!r})"
+        )
     meta: dict[str, Any] | None = None
     end: dict[str, Any] | None = None
     header: list[str] | None = None
@@ -188,7 +190,8 @@ def read_trial(path: str | Path) -> Trial:
         raise FileFormatError(f"{p}: missing the column header line")
     missing = [c for c in COLUMNS if c not in header]
     if missing:
-        raise FileFormatError(f"{p}: missing column(s) {missing} (units: {[UNITS[c] for c in missing]})")
+        units = [UNITS[c] for c in missing]
+        raise FileFormatError(f"{p}: missing column(s) {missing} (units: {units})")
     complete = end is not None and end.get("status") == "complete"
     ncol = len(header)
     if body and body[-1].count(",") != ncol - 1 and not complete:
@@ -280,7 +283,9 @@ def read_session_meta(directory: str | Path) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise FileFormatError(f"{p}: top level must be an object")
     if meta.get("format") != SESSION_FORMAT:
-        raise FileFormatError(f"{p}: format must be {SESSION_FORMAT!r}, got {meta.get('format')!r}")
+        raise FileFormatError(
+            f"{p}: format must be {SESSION_FORMAT!r}, got {meta.get('format')!r}"
+        )
     if meta.get("version") != 1:
         raise FileFormatError(f"{p}: version {meta.get('version')!r} not supported (1)")
     for key in _REQUIRED:

@@ -113,7 +113,8 @@ def _true_force(model: AmoebotModel, r, rd, rdd) -> np.ndarray:
         from amoebot.shared.regressor import regressor
 
         fn = lambda a, b, c: regressor(model, a, b, c) @ model.rho  # noqa: E731
-    out = [fn(r[i : i + 4000], rd[i : i + 4000], rdd[i : i + 4000]) for i in range(0, len(r), 4000)]
+    n = 4000
+    out = [fn(r[i : i + n], rd[i : i + n], rdd[i : i + n]) for i in range(0, len(r), n)]
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 

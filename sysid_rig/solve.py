@@ -52,7 +52,9 @@ class Constraint:
     text: str
 
 
-_TERM = re.compile(r"\s*([+-]?)\s*([0-9.]+(?:[eE][+-]?\d+)?)?\s*\*?\s*([A-Za-z_][A-Za-z_0-9]*)?\s*")
+_TERM = re.compile(
+    r"\s*([+-]?)\s*([0-9.]+(?:[eE][+-]?\d+)?)?\s*\*?\s*([A-Za-z_][A-Za-z_0-9]*)?\s*"
+)
 
 
 def _linear(expr: str, text: str) -> tuple[np.ndarray, float]:
@@ -149,7 +151,9 @@ class Problem:
             a = c.a[self.idx] / scale
             if not np.any(a):
                 if b < -1e-12:
-                    raise FitError(f"constraint {c.text!r} cannot hold with the fixed coefficients")
+                    raise FitError(
+                        f"constraint {c.text!r} cannot hold with the fixed coefficients"
+                    )
                 continue
             out.append((a, b))
         return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from amoebot.shared.robot import COEFF_NAMES
 from amoebot.sysid_rig.fit import FitOptions, fit_session
 from amoebot.sysid_rig.session import read_session

@@ -50,7 +50,7 @@ def test_legacy_import_fit_export_round_trip(tmp_path, robot, thesis_prim):
         "--window", "0.75,2.75", "--free", "m_x,m_y,q_y", "--constraint", "4*m_x <= m_y",
         "--bootstrap", "20", "--mount", "off"])
     assert r.exit_code == 0, r.output
-    c, meta = read_coefficients(out)
+    c, _ = read_coefficients(out)
     thesis = robot.coeffs()
     assert c.rho_m_y == pytest.approx(thesis.rho_m_y, rel=0.05)
     assert c.rho_q_y == pytest.approx(thesis.rho_q_y, rel=0.05)

@@ -66,7 +66,7 @@ def test_infeasible_and_too_fast_primitives(robot):
 
     m = rig_model(robot, RigGeometry())
     fast = parse_primitive(_text([(0, 90, 0.1143), (0.2, 30, 0.1143)]), "fast.toml")
-    with pytest.raises(PrimitiveError, match="speed .* exceeds"):
+    with pytest.raises(PrimitiveError, match=r"speed .* exceeds"):
         check_feasible(fast, robot, m)
     long_base = parse_primitive(_text([(0, 90, 0.31), (0.8, 30, 0.31)]), "long.toml")
     with pytest.raises(PrimitiveError, match="not a feasible fin"):

@@ -134,6 +134,27 @@ class _Rhs:
         self.has_lin = bool(np.any(self.w_lin))
         self.has_quad = bool(np.any(self.w_quad))
 
+    def stage(self, p0, p1, p2, Mi, gr, Jg, JgT, Jr_rdot):
+        """One stage in plain floats: (v_x, v_y, omega, pdot_x, pdot_y, pdot_theta).
+
+        ``Mi`` is M_gg⁻¹ flattened to 9 floats, ``gr`` = M_gr ṙ; only the element sums
+        use numpy, so the small 3-vector algebra costs no array allocations.
+        """
+        q0, q1, q2 = p0 - gr[0], p1 - gr[1], p2 - gr[2]
+        vx = Mi[0] * q0 + Mi[1] * q1 + Mi[2] * q2
+        vy = Mi[3] * q0 + Mi[4] * q1 + Mi[5] * q2
+        om = Mi[6] * q0 + Mi[7] * q1 + Mi[8] * q2
+        v = Jg.dot((vx, vy, om))
+        v += Jr_rdot
+        if self.has_quad:
+            f = self.w_quad * v * np.abs(v)
+            if self.has_lin:
+                f += self.w_lin * v
+        else:
+            f = self.w_lin * v
+        d0, d1, d2 = JgT.dot(f).tolist()
+        return vx, vy, om, om * p1 - d0, -om * p0 - d1, vy * p0 - vx * p1 - d2
+
     def __call__(self, theta, p, Minv, Mgr_rdot, Jg, JgT, Jr_rdot, f_ext=None):
         xi = Minv @ (p - Mgr_rdot)
         v = Jg @ xi + Jr_rdot
@@ -196,25 +217,50 @@ def simulate_free(
     XI = np.empty((n + 1, 3))
     G[0], P[0] = g, p
     XI[0] = xi_start
+    stage = rhs.stage
+    x, y, th = g.tolist()
+    p0, p1, p2 = p.tolist()
+    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
     for k0 in range(0, n, block):
         k1 = min(n, k0 + block)
         # samples at t_k, t_k + dt/2, ..., t_k1: even indices are steps, odd are midpoints
         tt = t0 + dt * np.arange(2 * k0, 2 * k1 + 1) / 2.0
         r, rd, _ = traj(tt)
         Minv, Mgr, Jg, JgT, Jr = _block(model, r, rd, rows)
+        Ml, Gl = Minv.reshape(len(tt), 9).tolist(), Mgr.tolist()
         for k in range(k0, k1):
             i = 2 * (k - k0)
-            a = (Minv[i], Mgr[i], Jg[i], JgT[i], Jr[i])
-            m = (Minv[i + 1], Mgr[i + 1], Jg[i + 1], JgT[i + 1], Jr[i + 1])
-            b = (Minv[i + 2], Mgr[i + 2], Jg[i + 2], JgT[i + 2], Jr[i + 2])
-            k1g, k1p, _ = rhs(g[2], p, *a)
-            k2g, k2p, _ = rhs(g[2] + 0.5 * dt * k1g[2], p + 0.5 * dt * k1p, *m)
-            k3g, k3p, _ = rhs(g[2] + 0.5 * dt * k2g[2], p + 0.5 * dt * k2p, *m)
-            k4g, k4p, _ = rhs(g[2] + dt * k3g[2], p + dt * k3p, *b)
-            g = g + dt / 6.0 * (k1g + 2 * k2g + 2 * k3g + k4g)
-            p = p + dt / 6.0 * (k1p + 2 * k2p + 2 * k3p + k4p)
-            G[k + 1], P[k + 1] = g, p
-            XI[k + 1] = b[0] @ (p - b[1])
+            a = (Ml[i], Gl[i], Jg[i], JgT[i], Jr[i])
+            m = (Ml[i + 1], Gl[i + 1], Jg[i + 1], JgT[i + 1], Jr[i + 1])
+            b = (Ml[i + 2], Gl[i + 2], Jg[i + 2], JgT[i + 2], Jr[i + 2])
+            # RK4 on (p, g); the pose enters only through theta in g-dot
+            u1, v1, w1, a0, a1, a2 = stage(p0, p1, p2, *a)
+            c, sn = math.cos(th), math.sin(th)
+            gx1, gy1 = c * u1 - sn * v1, sn * u1 + c * v1
+            u2, v2, w2, b0, b1, b2 = stage(p0 + h2 * a0, p1 + h2 * a1, p2 + h2 * a2, *m)
+            c, sn = math.cos(th + h2 * w1), math.sin(th + h2 * w1)
+            gx2, gy2 = c * u2 - sn * v2, sn * u2 + c * v2
+            u3, v3, w3, c0, c1, c2 = stage(p0 + h2 * b0, p1 + h2 * b1, p2 + h2 * b2, *m)
+            c, sn = math.cos(th + h2 * w2), math.sin(th + h2 * w2)
+            gx3, gy3 = c * u3 - sn * v3, sn * u3 + c * v3
+            u4, v4, w4, d0, d1, d2 = stage(p0 + h * c0, p1 + h * c1, p2 + h * c2, *b)
+            c, sn = math.cos(th + h * w3), math.sin(th + h * w3)
+            gx4, gy4 = c * u4 - sn * v4, sn * u4 + c * v4
+            x += h6 * (gx1 + 2 * gx2 + 2 * gx3 + gx4)
+            y += h6 * (gy1 + 2 * gy2 + 2 * gy3 + gy4)
+            th += h6 * (w1 + 2 * w2 + 2 * w3 + w4)
+            p0 += h6 * (a0 + 2 * b0 + 2 * c0 + d0)
+            p1 += h6 * (a1 + 2 * b1 + 2 * c1 + d1)
+            p2 += h6 * (a2 + 2 * b2 + 2 * c2 + d2)
+            G[k + 1] = (x, y, th)
+            P[k + 1] = (p0, p1, p2)
+            Mi, gr = b[0], b[1]
+            q0, q1, q2 = p0 - gr[0], p1 - gr[1], p2 - gr[2]
+            XI[k + 1] = (
+                Mi[0] * q0 + Mi[1] * q1 + Mi[2] * q2,
+                Mi[3] * q0 + Mi[4] * q1 + Mi[5] * q2,
+                Mi[6] * q0 + Mi[7] * q1 + Mi[8] * q2,
+            )
     r_all, rd_all, _ = traj(ts)
     return SimResult(t=ts, g=G, xi=XI, p=P, r=r_all, rdot=rd_all)
 

@@ -65,6 +65,7 @@ class PilotLoop:
         self.sync_every_s: float | None = None   # flash the LED sync pattern periodically
         self.react_to_input = True                # extra window on a gait change (see below)
         self._last_early = -1
+        self._polled_stick: tuple[float, float] | None = None
         self.early_windows = 0
         self._last_sync: float | None = None
 
@@ -160,7 +161,11 @@ class PilotLoop:
         if not getattr(self.source, "reactive", False):
             return False
         st = self.source.read(now - self.scheduler.t0)
-        return str(self.library.select(st.forward, st.rotation)) != self.status_.gait
+        stick = (st.forward, st.rotation)
+        if stick == self._polled_stick:      # unchanged: skip the (costly) Voronoi lookup
+            return False
+        self._polled_stick = stick
+        return str(self.library.select(*stick)) != self.status_.gait
 
     def wait_polling(self) -> Tick:
         """Wait for the next deadline, draining the link every `poll_s` meanwhile (as a

@@ -129,7 +129,14 @@ def render(truth_path: str, out: str, markers_path: str | None, fps: float, size
         w, h = (int(v) for v in size.lower().split("x"))
     except ValueError:
         raise click.BadParameter(f"--size must be WxH in px, got {size!r}") from None
+    if w < 64 or h < 48:
+        raise click.BadParameter(f"--size must be at least 64x48 px, got {size!r}")
+    if fps <= 0 or noise < 0 or exposure < 0 or camera_height <= 0:
+        raise click.BadParameter("--fps and --camera-height must be positive, --noise and "
+                                 "--exposure not negative (s)")
     occ = [tuple(_floats(o.replace(":", ","), 2, "--occlusion", "s")) for o in occlusion]
+    if any(b <= a for a, b in occ):
+        raise click.BadParameter("--occlusion T0:T1 needs T1 > T0 (s)")
     if not 0 <= dropout <= 1:
         raise click.BadParameter("--dropout must be a fraction in [0, 1]")
     truth = read_truth(truth_path)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from click.testing import CliRunner
 
 from amoebot.cli import cli
@@ -78,3 +79,35 @@ def test_overlay_needs_its_calibration(clip, tmp_path):
     res = _run("overlay", clip.video, "--track", str(tr), "--log", clip.run.log_path,
                "--offset", "1.55", "--out", str(tmp_path / "o.mp4"))
     assert res.exit_code == 1 and "gone.json" in res.output and "--calib" in res.output
+
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--size", "10x10"], "at least 64x48"),
+    (["--fps", "0"], "must be positive"),
+    (["--occlusion", "3:2"], "T1 > T0"),
+    (["--occlusion", "3"], "2 comma-separated numbers (s)"),
+    (["--dropout", "1.5"], "fraction in [0, 1]"),
+    (["--distortion", "0.1,0.2"], "5 comma-separated numbers"),
+])
+def test_render_bad_options(clip, tmp_path, args, msg):
+    res = _run("render", "--truth", clip.run.truth_path, "--out", str(tmp_path / "x.avi"),
+               *args)
+    assert res.exit_code == 2 and msg in res.output
+
+
+def test_sync_region_outside_the_frame(clip, tmp_path):
+    res = _run("sync", clip.video, "--track", clip.track, "--log", clip.run.log_path,
+               "--out", str(tmp_path / "s.json"), "--method", "led", "--led-region",
+               "5000,5000,10,10")
+    assert res.exit_code == 1 and "outside" in res.output
+
+
+def test_calibrate_bad_board(clip, tmp_path):
+    res = _run("calibrate", clip.video, "--tank-markers", clip.markers, "--out",
+               str(tmp_path / "c.json"), "--charuco", clip.video, "--board", "7,5")
+    assert res.exit_code == 2 and "--board needs 4" in res.output
+    res = _run("calibrate", clip.video, "--tank-markers", clip.markers, "--out",
+               str(tmp_path / "c.json"), "--charuco", clip.video, "--board",
+               "7,5,0.1,0.075")
+    assert res.exit_code == 1 and "ChArUco board" in res.output

@@ -227,8 +227,24 @@ class NetFTLoadCell(LoadCell):
     def start(self) -> None:
         self._send(rdt.CMD_START_REALTIME, 0)
         self._last_rx = time.monotonic()
+        self._last_start = self._last_rx
+        self._streaming = True
+
+    def read(self, timeout: float = 0.05) -> FTBlock:
+        # UDP loses requests too (or the sensor was not up yet): while nothing arrives,
+        # repeat the start request every 0.25 s until the stall limit gives up
+        now = time.monotonic()
+        if (getattr(self, "_streaming", False) and self._last_rx is not None
+                and now - self._last_rx > 0.25 and now - self._last_start > 0.25):
+            self._last_start = now
+            try:
+                self._send(rdt.CMD_START_REALTIME, 0)
+            except LoadCellError:
+                pass
+        return super().read(timeout)
 
     def stop(self) -> None:
+        self._streaming = False
         self._send(rdt.CMD_STOP, 0)
 
     def close(self) -> None:

@@ -59,6 +59,7 @@ class RdtServer:
         self._bias = np.zeros(6)
         self._t_start = 0.0
         self.sent = 0
+        self._dead = False
         self.requests: list[int] = []
 
     @property
@@ -89,6 +90,8 @@ class RdtServer:
         cmd, count = req
         self.requests.append(cmd)
         if cmd in (rdt.CMD_START_REALTIME, rdt.CMD_START_BUFFERED):
+            if self._client == addr and self._remaining != 0:
+                return  # a repeated start while streaming changes nothing
             self._client = addr
             self._remaining = count if count else -1
             self._k = int(math.floor(self.clock.now() * self.rate_hz)) + 1
@@ -112,6 +115,8 @@ class RdtServer:
                 continue
             f = self.faults
             if f.silent_after_s and self.clock.now() - self._t_start > f.silent_after_s:
+                self._dead = True  # a dead sensor stays dead, whatever it is asked
+            if self._dead:
                 continue
             k_due = int(math.floor(self.clock.now() * self.rate_hz))
             n = k_due - self._k + 1

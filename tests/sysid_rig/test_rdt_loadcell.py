@@ -146,3 +146,50 @@ def test_serial_cell_through_a_pty():
 def test_bad_loadcell_urls(url, needle):
     with pytest.raises(LoadCellError, match=needle):
         open_loadcell(url)
+
+
+def test_client_started_before_the_sensor_retries(robot):
+    import socket
+    import threading
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    clock, bench = _bench(robot)
+    lc = NetFTLoadCell("127.0.0.1", port, stall_s=3.0)
+    lc.start()  # nobody listens yet: this request is lost
+    srv = RdtServer(bench.ft, clock, 1000.0, port=port)
+    threading.Timer(0.4, srv.start).start()
+    try:
+        blk = lc.read_for(1.2)
+    finally:
+        lc.close()
+        time.sleep(0.5)
+        srv.close()
+    assert len(blk) > 300 and lc.stats.lost == 0
+
+
+def test_sim_loadcell_command_serves_rdt():
+    import socket
+    import subprocess
+    import sys
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    proc = subprocess.Popen([sys.executable, "-m", "amoebot", "rig", "sim-loadcell", "--port",
+                             str(port), "--duration", "8"], stdout=subprocess.PIPE)
+    try:
+        lc = open_loadcell(f"netft://127.0.0.1:{port}?rate=1000&stall=10")
+        lc.start()  # repeated until the server (still importing) answers
+        got = 0
+        t_end = time.monotonic() + 7
+        while got < 500 and time.monotonic() < t_end:
+            got += len(lc.read(0.05))
+        lc.close()
+    finally:
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and b"RDT on udp://127.0.0.1" in out
+    assert got >= 500 and lc.stats.lost == 0

@@ -213,3 +213,22 @@ def test_render_cli_and_bad_truth_log(tmp_path, clip):
     res = r.invoke(cli, ["vision", "render", "--truth", clip.run.truth_path, "--out",
                          str(tmp_path / "y.avi"), "--size", "big"])
     assert res.exit_code == 2 and "WxH" in res.output
+
+
+def test_corrupt_bytes_mid_file_do_not_crash(clip, short_clip, tmp_path):
+    """Damaged frames decode as garbage (or not at all): they become predicted frames, or
+    the read stops with the truncation message; never a crash or a wild pose."""
+    data = bytearray(open(short_clip, "rb").read())
+    mid = len(data) // 2
+    data[mid:mid + 3_000_000] = np.random.default_rng(0).integers(0, 256, 3_000_000,
+                                                                 dtype=np.uint8).tobytes()
+    bad = tmp_path / "bad.avi"
+    bad.write_bytes(bytes(data))
+    out = tmp_path / "t.csv"
+    try:
+        track_video(str(bad), load_calibration(clip.calib), out, progress=False)
+    except TrackError as exc:
+        assert "truncated or corrupt" in str(exc)
+    tr = read_track(out)
+    gt = clip.truth_at(tr["t"] - clip.t_first)
+    assert np.hypot(tr["x"] - gt[:, 0], tr["y"] - gt[:, 1]).max() < 0.02

@@ -277,12 +277,15 @@ def _xcorr(track_obj, log, robot):
 @click.option("--calib", "calib_path", type=click.Path(dir_okay=False),
               help="Calibration (default: the one named in the track file).")
 @click.option("--led-region", help="X,Y,W,H (px): a fixed image region holding the LED.")
+@click.option("--led-colour", type=click.Choice(["red", "green", "blue", "white"]),
+              default="red", show_default=True, help="Colour of the deck LED.")
 @click.option("--method", type=click.Choice(["auto", "led", "xcorr"]), default="auto",
               show_default=True)
 @click.option("--offset", type=float, help="Manual override: t_log - t_video (s).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str | None,
-         led_region: str | None, method: str, offset: float | None, quiet: bool) -> None:
+         led_region: str | None, led_colour: str, method: str, offset: float | None,
+         quiet: bool) -> None:
     """Find the offset (and drift) from video time to pilot-log time."""
     from amoebot.shared.clikit import robot_from_context
     from amoebot.shared.pilot_log import read_pilot_log
@@ -299,7 +302,7 @@ def sync(video: str, track_path: str, log_path: str, out: str, calib_path: str |
         cal = _calibration_for(tr, calib_path) if region is None else None
         try:
             t, sig, how = led_signal(video, tr, cal, region,  # type: ignore[arg-type]
-                                     progress=not quiet)
+                                     progress=not quiet, colour=led_colour)
             res = sync_led(t, sig, log.sync["t"])
             if res.detail["pairing"].startswith("ambiguous"):
                 # One flash, several sync records: let the motion say which one it was.

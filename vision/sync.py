@@ -102,10 +102,28 @@ def load_sync(path: str) -> SyncResult:
 # ----------------------------------------------------------------------------- LED
 
 
+LED_COLOURS = ("red", "green", "blue", "white")
+
+
+def _led_channel(frame: np.ndarray, colour: str) -> np.ndarray:
+    """Colour excess (grey levels) that lights up when an LED of `colour` is on: e.g. red
+    R - (G + B) / 2, so a red LED stands out from white and grey surroundings; white is
+    plain brightness."""
+    f = frame.astype(np.float32)
+    if colour == "white":
+        return f.mean(axis=2)
+    k = {"blue": 0, "green": 1, "red": 2}[colour]
+    others = [c for c in range(3) if c != k]
+    return f[..., k] - 0.5 * (f[..., others[0]] + f[..., others[1]])
+
+
 def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, int] | None
-               = None, progress: bool = False) -> tuple[np.ndarray, np.ndarray, str]:
+               = None, progress: bool = False, colour: str = "red"
+               ) -> tuple[np.ndarray, np.ndarray, str]:
     """(t video s, brightness per frame, how it was sampled). Brightness is the LED's
-    red excess R - (G + B) / 2 (grey levels)."""
+    colour excess (see `_led_channel`, grey levels)."""
+    if colour not in LED_COLOURS:
+        raise SyncError(f"LED colour must be one of {', '.join(LED_COLOURS)}, not {colour!r}")
     from amoebot.vision.progress import progress_bar
     from amoebot.vision.video import VideoReader
 
@@ -126,8 +144,7 @@ def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, in
     with VideoReader(video) as vr, progress_bar("LED", vr.frame_count or None,
                                                   enabled=progress) as advance:
         for i, t, frame in vr.frames():
-            f = frame.astype(np.float32)
-            red = f[..., 2] - 0.5 * (f[..., 0] + f[..., 1])
+            red = _led_channel(frame, colour)
             if region is not None:
                 x, y, w, h = region
                 patch = red[y:y + h, x:x + w]

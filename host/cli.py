@@ -247,8 +247,13 @@ def _headless(loop, duration, srv) -> None:
 # --------------------------------------------------------------------------- mission
 @click.command()
 @click.argument("kind", type=click.Choice(["waypoints", "figure-eight"]))
-@click.option("--sim", "use_sim", is_flag=True, required=True,
-              help="Fly the emulated robot (hardware needs a live pose feed: not yet).")
+@click.option("--sim", "use_sim", is_flag=True, help="Fly the emulated robot.")
+@click.option("--robot", "robot_addr", default=None,
+              help="Fly a real robot at this address (host or host:port) ...")
+@click.option("--pose-udp", "pose_port", type=int, default=None,
+              help="... with its pose from a live feed on UDP 127.0.0.1:PORT "
+                   "(JSON {x,y,theta} or 'x,y,theta' per datagram; m, m, rad).")
+@click.option("--take-over", is_flag=True, help="Take the robot over from another pilot.")
 @click.option("--gaits", "gaits_path", type=click.Path(exists=True, dir_okay=False),
               default=None, help="Gait library (default: the shipped one).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
@@ -262,19 +267,44 @@ def _headless(loop, duration, srv) -> None:
 @click.option("--sync-every", "sync_every", type=float, default=None,
               help="Flash the LED sync pattern every this many seconds (video sync).")
 @fault_options
-def mission(kind, use_sim, gaits_path, log_path, plot_path, timeout, scale, sync_every,
-            **kw) -> None:
+def mission(kind, use_sim, robot_addr, pose_port, take_over, gaits_path, log_path, plot_path,
+            timeout, scale, sync_every, **kw) -> None:
     """Scripted thesis experiments (waypoints, figure-eight) with a closed-loop pilot."""
     from amoebot.host.mission import run_mission
     from amoebot.host.session import default_log_path
 
     robot = robot_from_context()
-    emu = _make_emulator(robot, kw)
+    if use_sim == bool(robot_addr):
+        raise UsageError("choose one of --sim (the emulated robot) or --robot ADDRESS")
+    if robot_addr and pose_port is None:
+        raise UsageError("a mission on a real robot needs its pose: --pose-udp PORT")
+    sync_every = _positive(sync_every, "--sync-every")
     log_path = log_path or default_log_path("mission")
     plot_path = plot_path or log_path.rsplit(".", 1)[0] + ".png"
-    res = run_mission(kind, emu, robot, gaits_path, log_path, timeout_s=timeout, scale=scale,
-                      plot_path=plot_path, progress=True, sync_every_s=_positive(
-                          sync_every, "--sync-every"))
+    if use_sim:
+        emu = _make_emulator(robot, kw)
+        res = run_mission(kind, emu, robot, gaits_path, log_path, timeout_s=timeout,
+                          scale=scale, plot_path=plot_path, progress=True,
+                          sync_every_s=sync_every)
+    else:
+        from amoebot.host.mission import run_mission_live
+        from amoebot.host.posefeed import PoseFeed
+        from amoebot.host.tank import parse_tank
+        from amoebot.shared import protocol as proto
+
+        host, port = robot_addr, int(proto.spec()["transport"]["udp_port"])
+        if ":" in robot_addr:
+            host, p = robot_addr.rsplit(":", 1)
+            port = int(p)
+        feed = PoseFeed(pose_port)
+        _sigterm_as_interrupt()
+        try:
+            res = run_mission_live(kind, robot, host, port, feed, parse_tank(kw["tank"]),
+                                   gaits_path, log_path, timeout_s=timeout, scale=scale,
+                                   plot_path=plot_path, progress=True,
+                                   sync_every_s=sync_every, takeover=take_over)
+        finally:
+            feed.close()
     click.echo(res.report())
     if not res.completed:
         sys.exit(2)

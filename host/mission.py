@@ -87,6 +87,7 @@ class WaypointPilot:
         self.closest = np.full(len(self.wp), np.inf)
         self.reached_t: list[float] = []
         self.trace: list[tuple[float, float, float, float, str]] = []
+        self.stale = 0                    # ticks without a fresh pose
 
     @property
     def done(self) -> bool:
@@ -121,7 +122,13 @@ class WaypointPilot:
         e.updates += 1
 
     def command(self, t: float) -> tuple[float, float]:
-        g = np.asarray(self.pose_fn(), dtype=float)
+        pose = self.pose_fn()
+        if pose is None:                  # no (fresh) pose: hold until it comes back
+            self.stale += 1
+            if self.gait != "zero":
+                self.gait, self.since = "zero", t
+            return STICK["zero"]
+        g = np.asarray(pose, dtype=float)
         self.history.append((t, g.copy()))
         if len(self.history) > 2000:
             del self.history[:1000]
@@ -191,13 +198,17 @@ class MissionResult:
     log_path: str
     truth_path: str | None
     plot_path: str | None
-    contacts: int
+    contacts: int | None          # wall contacts (None: not observable, on hardware)
     stats: dict = field(default_factory=dict)
+    simulated: bool = True
 
     def report(self) -> str:
+        clock = "simulated" if self.simulated else "real time"
+        walls = (f"{self.contacts} wall contact(s)" if self.contacts is not None
+                 else "wall contacts not observed")
         lines = [f"mission {self.kind}: {'COMPLETED' if self.completed else 'NOT completed'} "
-                 f"in {self.time_s:.1f} s (simulated), path length {self.path_m:.2f} m, "
-                 f"{self.contacts} wall contact(s)"]
+                 f"in {self.time_s:.1f} s ({clock}), path length {self.path_m:.2f} m, "
+                 f"{walls}"]
         for i, (w, d) in enumerate(zip(self.waypoints, self.closest_m, strict=True)):
             when = f" reached at {self.reached_t[i]:.1f} s" if i < len(self.reached_t) else ""
             lines.append(f"  waypoint {i + 1} ({w[0]:.2f}, {w[1]:.2f}) m: closest "
@@ -246,6 +257,52 @@ def plot_mission(pilot: WaypointPilot, tank_m: tuple[float, float], path: str, t
     plt.close(fig)
 
 
+def _fly(kind: str, loop: PilotLoop, wp_pilot: WaypointPilot, clock, timeout_s: float,
+         progress: bool, clock_name: str) -> float:
+    """Run the pilot loop until the course is done or timeout_s; returns the start time."""
+    t0 = clock.now()
+    prog = None
+    if progress:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                        TextColumn("{task.completed}/{task.total} waypoints"),
+                        TextColumn(clock_name + " {task.fields[sim]:.0f} s"),
+                        TimeElapsedColumn())
+        task = prog.add_task(kind, total=len(wp_pilot.wp), sim=0.0)
+        prog.start()
+    try:
+        def stop() -> bool:
+            if prog is not None:
+                prog.update(task, completed=wp_pilot.k, sim=clock.now() - t0)
+            return wp_pilot.done or clock.now() - t0 >= timeout_s
+
+        loop.run(stop=stop)
+        # hold still a moment so the logs end on a settled robot
+        loop.run(until=clock.now() - loop.scheduler.t0 + 0.5)
+    finally:
+        if prog is not None:
+            prog.stop()
+        loop.shutdown()
+    return t0
+
+
+def _result(kind: str, wp_pilot: WaypointPilot, clock, t0: float, loop: PilotLoop,
+            tank: tuple[float, float], log_path: str, truth: str | None,
+            plot_path: str | None, contacts: int | None, simulated: bool) -> MissionResult:
+    xy = np.array([[x, y] for _, x, y, _, _ in wp_pilot.trace])
+    path_m = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    t_done = (wp_pilot.reached_t[-1] if wp_pilot.done else clock.now()) - t0
+    if plot_path:
+        plot_mission(wp_pilot, tank, plot_path, f"{kind}: {t_done:.0f} s, {path_m:.2f} m")
+    return MissionResult(kind, wp_pilot.done, t_done, path_m, wp_pilot.wp, wp_pilot.closest,
+                         [t - t0 for t in wp_pilot.reached_t], log_path, truth, plot_path,
+                         contacts, {"pilot_resyncs": loop.planner.resyncs,
+                                    "stale_pose_ticks": wp_pilot.stale,
+                                    "estimates": {k: vars(v) for k, v in
+                                                  wp_pilot.est.items()}}, simulated)
+
+
 def run_mission(kind: str, emu: Emulator, robot, gaits_path: str | None, log_path: str,
                 timeout_s: float = 1800.0, scale: float = 1.0, plot_path: str | None = None,
                 progress: bool = False, reach_m: float = REACH_M,
@@ -261,44 +318,50 @@ def run_mission(kind: str, emu: Emulator, robot, gaits_path: str | None, log_pat
     log.note(f"mission {kind}: waypoints {np.round(wps, 3).tolist()} m, reach {reach_m} m")
     link = sim.link(log, nonce=0xA0EB07 + emu.seed)
     wp_pilot = WaypointPilot(lib, wps, lambda: emu.pose, reach_m)
-    source = FunctionSource(wp_pilot.command, "mission pilot")
-    loop = PilotLoop(link, lib, robot, source, log, sim.clock)
+    loop = PilotLoop(link, lib, robot, FunctionSource(wp_pilot.command, "mission pilot"), log,
+                     sim.clock)
     loop.sync_every_s = sync_every_s
-    t0 = sim.clock.now()
-    prog = None
-    if progress:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-        prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                        TextColumn("{task.completed}/{task.total} waypoints"),
-                        TextColumn("sim {task.fields[sim]:.0f} s"), TimeElapsedColumn())
-        task = prog.add_task(kind, total=len(wps), sim=0.0)
-        prog.start()
     try:
-        def stop() -> bool:
-            if prog is not None:
-                prog.update(task, completed=wp_pilot.k, sim=sim.clock.now() - t0)
-            return wp_pilot.done or sim.clock.now() - t0 >= timeout_s
-
-        loop.run(stop=stop)
-        # hold still a moment so the logs end on a settled robot
-        loop.run(until=sim.clock.now() - loop.scheduler.t0 + 0.5)
+        t0 = _fly(kind, loop, wp_pilot, sim.clock, timeout_s, progress, "sim")
     finally:
-        if prog is not None:
-            prog.stop()
-        loop.shutdown()
         log.note(f"mission {kind} {'completed' if wp_pilot.done else 'not completed'}")
         log.close()
         emu.flush_truth()
-    xy = np.array([[x, y] for _, x, y, _, _ in wp_pilot.trace])
-    path_m = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
-    t_done = (wp_pilot.reached_t[-1] if wp_pilot.done else sim.clock.now()) - t0
-    if plot_path:
-        plot_mission(wp_pilot, tank, plot_path, f"{kind}: {t_done:.0f} s, {path_m:.2f} m")
-    res = MissionResult(kind, wp_pilot.done, t_done, path_m, wps, wp_pilot.closest,
-                        [t - t0 for t in wp_pilot.reached_t], log_path,
-                        emu.truth.path if emu.truth else None, plot_path, emu.contacts,
-                        {"pilot_resyncs": loop.planner.resyncs,
-                         "estimates": {k: vars(v) for k, v in wp_pilot.est.items()}})
+    res = _result(kind, wp_pilot, sim.clock, t0, loop, tank, log_path,
+                  emu.truth.path if emu.truth else None, plot_path, emu.contacts, True)
     emu.close()
     return res
+
+
+def run_mission_live(kind: str, robot, host: str, port: int, feed, tank_m: tuple[float, float],
+                     gaits_path: str | None, log_path: str, timeout_s: float = 1800.0,
+                     scale: float = 1.0, plot_path: str | None = None,
+                     progress: bool = False, reach_m: float = REACH_M,
+                     waypoints: np.ndarray | None = None, sync_every_s: float | None = None,
+                     takeover: bool = False) -> MissionResult:
+    """Fly a mission on a robot reached over UDP, in real time, with poses from `feed`
+    (a `PoseFeed`: a tracker's live output). Same pilot, loop and logs as in the emulator."""
+    from amoebot.host.clock import RealClock
+    from amoebot.host.link import RobotLink, UdpTransport
+    from amoebot.shared.gaits.library import default_library_path
+    from amoebot.shared.pilot_log import PilotLogWriter
+
+    lib = load_library(gaits_path)
+    wps = course(kind, tank_m, scale) if waypoints is None else np.asarray(waypoints, float)
+    clock = RealClock()
+    log = PilotLogWriter(log_path, robot=robot.source,
+                         gaits=str(gaits_path or default_library_path()), clock=clock.now)
+    log.note(f"mission {kind} (live pose feed on UDP {feed.port}): waypoints "
+             f"{np.round(wps, 3).tolist()} m, reach {reach_m} m")
+    link = RobotLink(UdpTransport(host, port), clock.now, log=log)
+    wp_pilot = WaypointPilot(lib, wps, feed.pose, reach_m)
+    loop = PilotLoop(link, lib, robot, FunctionSource(wp_pilot.command, "mission pilot"), log,
+                     clock, takeover=takeover)
+    loop.sync_every_s = sync_every_s
+    try:
+        t0 = _fly(kind, loop, wp_pilot, clock, timeout_s, progress, "t")
+    finally:
+        log.note(f"mission {kind} {'completed' if wp_pilot.done else 'not completed'}")
+        log.close()
+    return _result(kind, wp_pilot, clock, t0, loop, tank_m, log_path, None, plot_path, None,
+                   False)

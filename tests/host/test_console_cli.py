@@ -161,3 +161,15 @@ def test_mission_cli_exit_codes_and_report(tmp_path):
     assert lg.gait["gait"] and lg.sync["t"].size >= 2
     r = _run([*args, "--sync-every", "0"])
     assert r.exit_code == 1 and "--sync-every" in r.output
+
+
+@pytest.mark.parametrize(
+    "args, msg",
+    [
+        (["mission", "waypoints"], "choose one of --sim"),
+        (["mission", "waypoints", "--robot", "127.0.0.1:9"], "--pose-udp"),
+    ],
+)
+def test_mission_cli_needs_a_robot_and_a_pose(args, msg):
+    r = _run(args)
+    assert r.exit_code == 1 and msg in r.output

@@ -14,6 +14,7 @@ as wrapping the residual z - H x into (-pi, pi].
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 from filterpy.kalman import KalmanFilter, rts_smoother
@@ -126,13 +127,17 @@ def run_filter(t: np.ndarray, z: np.ndarray, s: FilterSettings | None = None) ->
                     gated_run = 0
         xs[k], Ps[k] = kf.x, kf.P
     # filterpy's smoother wants at index k the transition from k to k + 1 (Fs/Qs above
-    # hold k - 1 to k); the last entry is unused.
-    F_next = np.concatenate([Fs[first + 1:], np.eye(6)[None]])
-    Q_next = np.concatenate([Qs[first + 1:], np.zeros((1, 6, 6))])
-    x_s, P_s, _, _ = rts_smoother(xs[first:], Ps[first:], F_next, Q_next)
+    # hold k - 1 to k); the last entry of each segment is unused. A reset starts a new
+    # segment: smoothing across it would drag the earlier, wrong states toward the new
+    # ones.
     x_smooth = xs.copy()
     P_smooth = Ps.copy()
-    x_smooth[first:], P_smooth[first:] = x_s, P_s
+    cuts = [first] + [k for k in range(first + 1, n) if quality[k] == RESET] + [n]
+    for a, b in pairwise(cuts):
+        F_next = np.concatenate([Fs[a + 1:b], np.eye(6)[None]])
+        Q_next = np.concatenate([Qs[a + 1:b], np.zeros((1, 6, 6))])
+        x_smooth[a:b], P_smooth[a:b], _, _ = rts_smoother(xs[a:b], Ps[a:b], F_next, Q_next)
+    x_s, P_s = x_smooth[first:], P_smooth[first:]
     if first > 0:  # nothing is known before the first detection: hold the smoothed start
         x_smooth[:first] = x_s[0]
         P_smooth[:first] = P_s[0]

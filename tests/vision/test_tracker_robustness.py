@@ -47,6 +47,10 @@ def test_filter_resets_after_a_real_jump():
     res = run_filter(t, z, FilterSettings(reset_after=5))
     assert "reset" in res.quality
     assert abs(res.x_filt[-1, 0] - 0.6) < 1e-3
+    # Smoothing does not reach across the reset: the track before the jump stays put.
+    k = res.quality.index("reset")
+    assert np.all(np.abs(res.x_smooth[: k - 6, 0] - 0.2) < 1e-3)
+    assert np.all(np.abs(res.x_smooth[k:, 0] - 0.6) < 1e-3)
 
 
 def test_filter_without_detections_is_an_error():

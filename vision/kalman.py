@@ -55,6 +55,24 @@ def _Q(dt: float, s: FilterSettings) -> np.ndarray:
     return Q
 
 
+def estimate_measurement_noise(z: np.ndarray) -> tuple[float, float] | None:
+    """Detection noise (sigma_pos m, sigma_theta rad) from second differences of
+    consecutive detections: for white noise var(z[k+1] - 2 z[k] + z[k-1]) = 6 sigma^2,
+    while the robot's own acceleration adds only a dt^2 (sub-mm at video rates). Robust
+    (median absolute deviation); None with fewer than 10 consecutive triples."""
+    z = np.asarray(z, dtype=float)
+    ok = np.all(np.isfinite(z), axis=1)
+    tri = ok[:-2] & ok[1:-1] & ok[2:]
+    if tri.sum() < 10:
+        return None
+    d2 = z[2:] - 2 * z[1:-1] + z[:-2]
+    d2[:, 2] = wrap(d2[:, 2])
+    d2 = d2[tri]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    sig = 1.4826 * mad / np.sqrt(6.0)
+    return float(np.sqrt(0.5 * (sig[0] ** 2 + sig[1] ** 2))), float(sig[2])
+
+
 @dataclass
 class FilterResult:
     x_filt: np.ndarray      # (n, 6)
@@ -63,11 +81,23 @@ class FilterResult:
     P_smooth: np.ndarray    # (n, 6, 6)
     quality: list[str]
     nis: np.ndarray         # (n,) normalised innovation squared (nan without detection)
+    settings: FilterSettings | None = None   # as used (measurement noise possibly raised)
 
 
-def run_filter(t: np.ndarray, z: np.ndarray, s: FilterSettings | None = None) -> FilterResult:
-    """Filter and smooth detections z (n, 3) (NaN rows = no detection) at times t (n,)."""
+def run_filter(t: np.ndarray, z: np.ndarray, s: FilterSettings | None = None,
+               adapt: bool = True) -> FilterResult:
+    """Filter and smooth detections z (n, 3) (NaN rows = no detection) at times t (n,).
+    With `adapt`, the measurement noise is raised to what the detections show (blurry,
+    small or compressed markers are noisier than the defaults assume), so that gating
+    rejects outliers, not ordinary detections."""
+    from dataclasses import replace
+
     s = s or FilterSettings()
+    if adapt:
+        est = estimate_measurement_noise(z)
+        if est is not None:
+            s = replace(s, sigma_pos=max(s.sigma_pos, est[0]),
+                        sigma_theta=max(s.sigma_theta, est[1]))
     t = np.asarray(t, dtype=float)
     z = np.asarray(z, dtype=float)
     n = len(t)
@@ -141,4 +171,4 @@ def run_filter(t: np.ndarray, z: np.ndarray, s: FilterSettings | None = None) ->
     if first > 0:  # nothing is known before the first detection: hold the smoothed start
         x_smooth[:first] = x_s[0]
         P_smooth[:first] = P_s[0]
-    return FilterResult(xs, Ps, x_smooth, P_smooth, quality, nis)
+    return FilterResult(xs, Ps, x_smooth, P_smooth, quality, nis, s)

@@ -211,6 +211,8 @@ def track_video(video: str, cal: Calibration, out: str | Path, settings: FilterS
             "deck_marker": f"id {rm.id} {cal.layout.dictionary} size {rm.size} m "
                            f"height {rm.height} m",
             "theta": "heading of body +x from tank +x, counter-clockwise, continuous",
+            "measurement_sigma": f"{res.settings.sigma_pos:.3g} m, "
+                                 f"{res.settings.sigma_theta:.3g} rad",
             "software": f"amoebot {__version__}",
             "stopped": stop_reason or "end of video"}
     write_track(out, cols, meta)

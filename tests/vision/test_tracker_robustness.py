@@ -41,6 +41,23 @@ def test_filter_gates_an_outlier_and_bridges_gaps():
     assert np.abs(res.x_smooth[:, 0] - truth[:, 0]).max() < 0.003
 
 
+def test_filter_adapts_to_noisy_detections():
+    """8 mm / 2.3 deg detection noise (a small, blurred marker): the measurement noise is
+    estimated, detections are not gated away, and smoothing beats the raw detections."""
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 10, 1 / 30)
+    truth = np.column_stack([0.2 + 0.05 * t, 0.3 + 0.02 * np.sin(t), 0.3 * t])
+    z = truth + rng.normal(0, [0.008, 0.008, 0.04], truth.shape)
+    fixed = run_filter(t, z, adapt=False)
+    res = run_filter(t, z)
+    assert fixed.quality.count("gated") > 100            # the defaults are too confident
+    assert res.quality.count("gated") < 5
+    assert res.settings.sigma_pos == pytest.approx(0.008, rel=0.2)
+    err = np.sqrt(np.mean((res.x_smooth[:, :2] - truth[:, :2]) ** 2))
+    raw = np.sqrt(np.mean((z[:, :2] - truth[:, :2]) ** 2))
+    assert err < raw / 3
+
+
 def test_filter_resets_after_a_real_jump():
     t = np.arange(0, 3, 1 / 30)
     z = np.column_stack([np.where(t < 1.5, 0.2, 0.6), np.zeros_like(t), np.zeros_like(t)])

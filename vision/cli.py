@@ -360,6 +360,17 @@ def overlay(video: str, track_path: str, log_path: str, out: str, calib_path: st
                "build has no H.264 encoder) and the summary {}".format(png))
 
 
+def _library_coefficients(lib):
+    """The mass_quadratic coefficients the gait library was built with, if it says."""
+    from amoebot.shared.robot import COEFF_NAMES, Coefficients
+
+    try:
+        vals = lib.meta["coefficients"]["mass_quadratic"]["values"]
+        return Coefficients(*(float(vals[n]) for n in COEFF_NAMES))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 @vision.command()
 @click.option("--track", "track_path", required=True, type=click.Path(dir_okay=False))
 @click.option("--log", "log_path", required=True, type=click.Path(dir_okay=False))
@@ -403,10 +414,17 @@ def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | N
     log = read_pilot_log(log_path)
     lib = load_library(gaits_path)
     model = AmoebotModel(robot)
+    coeff_source = "robot description (mass_quadratic)"
     if coeffs_path:
         from amoebot.shared.coeffs_file import read_coefficients
 
         model = model.with_coeffs(read_coefficients(coeffs_path)[0])
+        coeff_source = coeffs_path
+    else:
+        lib_c = _library_coefficients(lib)
+        if lib_c is not None:
+            model = model.with_coeffs(lib_c)
+            coeff_source = f"{gaits_path} (mass_quadratic, the library's)"
     from amoebot.vision.logtime import logged_shapes
 
     used = logged_shapes(log, shape_source)[2]
@@ -442,5 +460,5 @@ def validate(track_path: str, log_path: str, gaits_path: str, sync_path: str | N
         t.add_row(r["gait"], str(r["cycles"]), *cells,
                   f"{e[0] * 1000:.1f}, {e[1] * 1000:.1f} / {np.degrees(e[2]):.2f}")
     Console().print(t)
-    click.echo(f"model driven by the {used}; wrote {out / 'validation.csv'} and "
-               f"{out / 'validation.png'}")
+    click.echo(f"model: coefficients from {coeff_source}, driven by the {used}; wrote "
+               f"{out / 'validation.csv'} and {out / 'validation.png'}")

@@ -183,6 +183,19 @@ def test_cli_validate_and_overlay(clip, tmp_path):
     csv_text = (tmp_path / "val" / "validation.csv").read_text()
     assert csv_text.startswith("# amoebot validation v1")
     assert (tmp_path / "val" / "validation.png").stat().st_size > 10_000
+    # Fitted coefficients (here: the description's with doubled drag) drive the model.
+    from dataclasses import replace
+
+    from amoebot.shared.coeffs_file import write_coefficients
+    from amoebot.shared.robot import load_robot
+
+    c = load_robot().coeffs("mass_quadratic")
+    cf = write_coefficients(tmp_path / "c.json", replace(c, rho_q_y=2 * c.rho_q_y))
+    res2 = r.invoke(cli, ["vision", "validate", "--track", clip.track, "--log",
+                          clip.run.log_path, "--gaits", lib, "--offset", off, "--coeffs",
+                          str(cf), "--out-dir", str(tmp_path / "val2")])
+    assert res2.exit_code == 0, res2.output
+    assert f"coefficients from {cf}" in res2.output.replace("\n", "")
     ov = tmp_path / "overlay.mp4"
     res = r.invoke(cli, ["vision", "overlay", clip.video, "--track", clip.track, "--log",
                          clip.run.log_path, "--offset", off, "--out", str(ov), "--quiet"])

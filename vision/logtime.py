@@ -103,8 +103,9 @@ def logged_shapes(log: PilotLog, source: str = "auto") -> tuple[np.ndarray, np.n
 
 
 def predicted_motion(log: PilotLog, model, dt: float = 0.005, source: str = "auto"):
-    """Simulate the free robot (shared.dynamics) from the logged shapes (see
-    `logged_shapes`), from rest at the identity pose: SimResult with t on the log clock."""
+    """Simulate the free robot (shared.dynamics: the momentum form of 4.27 with the
+    shape prescribed) from the logged shapes (see `logged_shapes`), from rest at the
+    identity pose: SimResult with t on the log clock."""
     from amoebot.shared.dynamics import ShapeTrajectory, simulate_free
 
     t, r, _ = logged_shapes(log, source)

@@ -50,7 +50,9 @@ def _interp_pose(t: np.ndarray, pose: np.ndarray, tq: np.ndarray) -> np.ndarray:
 
 
 def body_displacement(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-    """(..., 3) poses -> displacement of p1 in the body frame of p0 (m, m, rad)."""
+    """(..., 3) poses -> displacement of p1 in the body frame of p0 (m, m, rad): the
+    group difference g0^-1 g1 on SE(2), the frame in which the thesis states per-cycle
+    displacement (g-dot = R(theta) xi, 4.1-4.4)."""
     d = p1[..., :2] - p0[..., :2]
     c, s = np.cos(p0[..., 2]), np.sin(p0[..., 2])
     return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1],

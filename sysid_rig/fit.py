@@ -193,6 +193,19 @@ def _nrmse_r2(y: np.ndarray, yhat: np.ndarray) -> tuple[float, float]:
     return nrmse, r2
 
 
+def shifted(x: np.ndarray, at: np.ndarray, shift: float) -> np.ndarray:
+    """x (n, ...) sampled at the fractional positions at + shift (samples), by 4-point
+    (cubic Lagrange) interpolation: on a low-passed signal its error is ~(f/fs)^4, where
+    linear interpolation's ~(f/fs)^2 term would look like a mass (it is -h^2/8 x'')."""
+    i0 = int(np.floor(shift))
+    u = shift - i0
+    w = (-u * (u - 1) * (u - 2) / 6, (u + 1) * (u - 1) * (u - 2) / 2,
+         -(u + 1) * u * (u - 2) / 2, (u + 1) * u * (u - 1) / 6)
+    n = len(x)
+    return sum(wk * x[np.clip(at + i0 + m, 0, n - 1)] for wk, m in zip(w, (-1, 0, 1, 2),
+                                                                        strict=True))
+
+
 def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                 progress: Any = None, timings: dict[str, float] | None = None) -> FitResult:
     """Fit ``session``'s complete trials; see the module docstring for the pipeline."""
@@ -293,15 +306,10 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         the low-passed force is shifted, which is smooth enough to interpolate)."""
         Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in Rs]
         Ofull = [lowpass(o, f_c, fs, opts.order) for o in obs_]
-        pos = idx[win].astype(float)
-        n = len(grid)
 
         def cost(shift: float) -> float:
-            blocks = []
-            for R, o in zip(Rf, Ofull, strict=True):
-                x = pos + shift
-                O = np.column_stack([np.interp(x, np.arange(n), o[:, j]) for j in range(nr)])
-                blocks.append((R.reshape(-1, 6), O.reshape(-1)))
+            blocks = [(R.reshape(-1, 6), shifted(o, idx[win], shift).reshape(-1))
+                      for R, o in zip(Rf, Ofull, strict=True)]
             return solve(blocks)[1]
 
         q = max(1, int(round(0.005 * fs)))
@@ -349,6 +357,10 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
             f_c = min(f_c, 0.5 * ring.f0_hz)
     # Clock alignment on every trial (the lag is one number, but m_x is sensitive to a
     # tenth of a millisecond of it), then the regressor again at that lag.
+    # Clock alignment on every trial (m_x is sensitive to a tenth of a millisecond), then
+    # the regressor again with the shape interpolated at that lag: the shape, not the
+    # force, is what gets moved in time (shifting even the low-passed force by
+    # interpolation left a 2 % bias in rho_m_x in the noiseless test).
     lag = opts.lag_s or 0.0
     if opts.lag_s is None:
         R0 = regress(prepared)
@@ -369,7 +381,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     if ring is not None and opts.mount == "model":
         # refine (f0, zeta) against the fit residual on a few trials (the still-phase ring
         # alone gives them to a few %), then g and the coefficients on all trials
-        sub = list(range(min(len(trials), 4)))
+        sub = list(range(min(len(trials), 2)))  # one trial of each direction
         Rs, Os = [R_raw[i] for i in sub], [obs[i] for i in sub]
 
         Rf_s, bl_s = build(f_c, Rs, Os)
@@ -391,7 +403,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         f0, z0 = ring.f0_hz, ring.zeta
         p = optimize.minimize(cost_ring, [f0, z0], method="Nelder-Mead", options={
             "initial_simplex": [[f0, z0], [1.03 * f0, z0], [f0, 1.3 * z0]],
-            "xatol": 2e-3, "fatol": 1e-12, "maxiter": 30}).x
+            "xatol": 2e-3, "fatol": 1e-12, "maxiter": 25}).x
         ring = Mount(float(p[0]), float(abs(p[1])), 0.0, ring.fit_r2)
         mount, R_raw = mount_model(ring, R_raw, obs)
     lag_used = lag

@@ -1,6 +1,7 @@
 """End to end on the emulated robot (issue 6's `amoebot pilot --sim`), printed, not asserted:
-a scripted 30 s run (forward, then turn_cw) -> truth log + pilot log -> rendered video ->
-calibrate -> track -> sync (no flash in a scripted run: cross-correlation) -> validate.
+a scripted 30 s run (forward, then turn_cw, LED sync flash every 10 s) -> truth log + pilot
+log -> rendered video -> calibrate -> track -> sync (LED, and cross-correlation for
+comparison) -> validate.
 Prints the tracking error against the emulator's truth, the sync found (the pilot log and
 the truth log share the emulator's clock up to the log's start), and the validation
 table. Takes about 2 minutes (the emulator runs in real time).
@@ -33,7 +34,7 @@ def main() -> None:
         amoebot = [sys.executable, "-m", "amoebot"]
         sh(*amoebot, "pilot", "--sim", "--input", "script", "--script", str(p / "s.csv"),
            "--duration", "30", "--headless", "--truth-out", str(p / "truth.csv"), "--log",
-           str(p / "pilot.jsonl"), "--tank", "1.2,0.9")
+           str(p / "pilot.jsonl"), "--tank", "1.2,0.9", "--sync-every", "10")
         sh(*amoebot, "vision", "render", "--truth", str(p / "truth.csv"), "--out",
            str(p / "clip.avi"), "--fps", "15", "--start", "0.5", "--quiet")
         sh(*amoebot, "vision", "calibrate", str(p / "clip.avi"), "--tank-markers",
@@ -55,9 +56,14 @@ def main() -> None:
 
         # The emulator's truth runs on the robot clock; the log maps it to host time.
         expect = 0.5 + robot_to_host_offset(read_pilot_log(p / "pilot.jsonl"))
-        got = json.loads((p / "sync.json").read_text())["offset_s"]
-        print(f"sync offset {got:.4f} s, expected {expect:.4f} s (robot clock = truth clock "
-              f"+ telemetry latency): error {1000 * (got - expect):+.1f} ms")
+        sh(*amoebot, "vision", "sync", str(p / "clip.avi"), "--track", str(p / "track.csv"),
+           "--log", str(p / "pilot.jsonl"), "--out", str(p / "sync_x.json"), "--method",
+           "xcorr", "--quiet")
+        for name in ("sync.json", "sync_x.json"):
+            d = json.loads((p / name).read_text())
+            print(f"{d['method']}: offset {d['offset_s']:.4f} s, expected {expect:.4f} s "
+                  f"(robot clock = truth clock, + telemetry latency): error "
+                  f"{1000 * (d['offset_s'] - expect):+.1f} ms")
         sh(*amoebot, "vision", "validate", "--track", str(p / "track.csv"), "--log",
            str(p / "pilot.jsonl"), "--gaits",
            str(Path(__file__).resolve().parents[1] / "shared" / "data" / "gaits.amoebot"),

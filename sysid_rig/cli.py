@@ -281,8 +281,8 @@ def _rows(text: str) -> tuple[str, ...]:
     return rows
 
 
-def _fit_options(model_name, free, fix, constraint, rows, cutoff, window, lag, direction,
-                 bootstrap, shape, mount, seed):
+def _fit_options(model_name, free, fix, constraint, rows, cutoff, order, window, lag,
+                 direction, bootstrap, shape, mount, seed):
     from amoebot.sysid_rig.fit import FitOptions
     from amoebot.sysid_rig.solve import coeff_name
 
@@ -299,6 +299,7 @@ def _fit_options(model_name, free, fix, constraint, rows, cutoff, window, lag, d
         model=model_name.replace("-", "_"),
         free=tuple(coeff_name(n) for n in free.split(",")) if free else None,
         fixed=fixed, constraints=tuple(constraint), rows=_rows(rows), cutoff_hz=cutoff,
+        order=order,
         window_s=_pair(window, "--window"), lag_s=lag, direction=direction,
         bootstrap=bootstrap, use_commanded=shape == "commanded", mount=mount, seed=seed,
     )
@@ -316,6 +317,8 @@ def _fit_flags(f):
         click.option("--cutoff", type=float, default=None,
                      help="Low-pass cut-off, Hz (default: min(20, 0.2 fs), below the mount "
                           "resonance)."),
+        click.option("--order", type=int, default=4, show_default=True,
+                     help="Butterworth order (applied forward and backward)."),
         click.option("--window", default=None, metavar="T0,T1",
                      help="Trial-local time window, s."),
         click.option("--lag", type=float, default=None,

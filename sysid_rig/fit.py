@@ -222,6 +222,11 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         t_stage = now
 
     opts = opts or FitOptions()
+    if opts.order < 1 or opts.bootstrap < 0:
+        raise FitError(f"filter order must be >= 1 and bootstrap >= 0 (got {opts.order}, "
+                       f"{opts.bootstrap})")
+    if opts.mount not in ("model", "cutoff", "off"):
+        raise FitError(f"mount handling must be model, cutoff or off, got {opts.mount!r}")
     prob = _problem(opts)
     trials = [t for t in session.trials if opts.direction in (None, t.direction)]
     if not trials:

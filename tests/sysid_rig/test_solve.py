@@ -56,3 +56,46 @@ def test_bounds_and_constraints_on_a_known_problem():
     assert prob.solve_gram(H2.sum(0), g2.sum(0), s2)[0] == 0.0
     with pytest.raises(FitError, match="no free"):
         Problem((), np.zeros(6))
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--order", "0"], "filter order"),
+        (["--cutoff", "900"], "Nyquist"),
+        (["--window", "3,1"], "leaves 0 samples"),
+        (["--window", "3"], "two numbers"),
+        (["--fix", "m_x"], "NAME=VALUE"),
+        (["--free", "m_q"], "unknown coefficient"),
+        (["--rows", "yaw"], "unknown"),
+    ],
+)
+def test_fit_cli_rejects_bad_options(tmp_path, tiny_session, args, needle):
+    from click.testing import CliRunner
+
+    from amoebot.cli import cli
+
+    r = CliRunner().invoke(cli, ["rig", "fit", str(tiny_session), "--out",
+                                 str(tmp_path / "c.json"), *args])
+    assert r.exit_code in (1, 2) and needle in r.output, r.output
+    assert "Traceback" not in r.output
+
+
+@pytest.fixture(scope="module")
+def tiny_session(tmp_path_factory):
+    from amoebot.shared.robot import load_robot
+    from amoebot.sysid_rig.primitives import parse_primitive
+    from amoebot.sysid_rig.record import simulate_session
+    from amoebot.sysid_rig.simrig import SensorModel
+
+    text = (
+        'format = "amoebot-primitive"\nversion = 1\ntrial_s = 2.0\nstart_s = 0.4\n'
+        "rest_s = 0.3\ntare_s = 0.1\ntrials_per_direction = 1\nsample_rate_hz = 1000\n"
+        "[[waypoint]]\nt_s = 0\na_deg = 90\nD_m = 0.1143\n"
+        "[[waypoint]]\nt_s = 0.8\na_deg = 30\nD_m = 0.1143\n"
+    )
+    robot = load_robot()
+    s = tmp_path_factory.mktemp("tiny") / "s"
+    simulate_session(s, parse_primitive(text), robot, robot.coeffs(),
+                     SensorModel.preset("noiseless"))
+    return s

@@ -248,10 +248,11 @@ class NetFTLoadCell(LoadCell):
         self._send(rdt.CMD_STOP, 0)
 
     def close(self) -> None:
-        try:
-            self.stop()
-        except LoadCellError:
-            pass
+        if getattr(self, "_streaming", False):  # never talk to a sensor we did not start
+            try:
+                self.stop()
+            except LoadCellError:
+                pass
         self._sock.close()
 
     def _poll(self, timeout: float) -> FTBlock:

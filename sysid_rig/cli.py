@@ -465,8 +465,12 @@ def online(session, model_name, rate, cutoff) -> None:
     free = np.array([n in MODEL_FREE[model] for n in COEFF_NAMES])
     resid = np.concatenate([O - R @ res.coeffs.as_array() for O, R in zip(res.O, res.R,
                                                                           strict=True)])
+    # the residuals are low-passed (cut-off << rate), so neighbouring rows are correlated:
+    # count rate / (2 cut-off) rows as one independent observation in the noise level
+    corr = max(1.0, res.quality["fit_rate_hz"] / (2.0 * cutoff))
     est = OnlineEstimator(rho0=np.zeros(6), free=free, P0=np.where(free, 1e4, 0.0),
-                          q=np.where(free, 1e-6, 0.0), r=float(np.var(resid)) + 1e-12)
+                          q=np.where(free, 1e-6, 0.0), r=corr * float(np.var(resid)) + 1e-12,
+                          arm_after=len(res.O[0]))
     for R, O in zip(res.R, res.O, strict=True):
         for k in range(len(O)):
             est.update(R[k], O[k])

@@ -67,7 +67,8 @@ class OnlineEstimator:
 
     ``rho0`` (6,) start (SI), ``free`` names' mask (6,) bool, ``P0`` (6,) prior variances,
     ``q`` (6,) process-noise variance per update, ``r`` measurement variance (N^2),
-    ``window`` updates in the monitor's mean, ``p_false`` its false-alarm probability.
+    ``window`` updates in the monitor's mean, ``p_false`` its false-alarm probability,
+    ``arm_after`` updates during which it stays quiet (the estimate is still converging).
     """
 
     rho0: np.ndarray
@@ -77,6 +78,7 @@ class OnlineEstimator:
     r: float
     window: int = 10
     p_false: float = 1e-6
+    arm_after: int = 0  # updates before the monitor may fire (the estimate converging)
     rho: np.ndarray = field(init=False)
     P: np.ndarray = field(init=False)
     alarms: list[Alarm] = field(default_factory=list, init=False)
@@ -123,6 +125,8 @@ class OnlineEstimator:
         self._nis.append((nis, m))
         if self._cool > 0:
             self._cool -= 1
+            return
+        if self.count <= self.arm_after:
             return
         if len(self._nis) < self._nis.maxlen:
             return

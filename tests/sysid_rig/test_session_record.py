@@ -198,3 +198,13 @@ def test_record_refuses_real_fin_and_existing_session(tmp_path, short_file, smal
     r = CliRunner().invoke(cli, ["rig", "record", "--sim", "--fast", "--primitive",
                                  str(short_file), "--out", str(small_session)])
     assert r.exit_code == 1 and "--resume" in r.output
+
+
+def test_plot_and_online_commands(tmp_path, small_session):
+    r = CliRunner().invoke(cli, ["rig", "plot", str(small_session), "--out", str(tmp_path),
+                                 "--mount", "cutoff"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "fig_4_7_trendlines.png").exists()
+    r = CliRunner().invoke(cli, ["rig", "online", str(small_session)])
+    assert r.exit_code == 0, r.output
+    assert "rho_q_y" in r.output and "alarms: none" in r.output

@@ -1,6 +1,6 @@
 """Shared fixtures for the vision tests: one short synthetic run rendered once per session.
 
-Units: s, m, rad, px. The clip is small (640x480 at 20 fps, ~8 s) so the suite stays fast.
+Units: s, m, rad, px. The clip is small (640x480 at 15 fps, ~12 s) so the suite stays fast.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def clip(tmp_path_factory, robot) -> Clip:
     markers = str(d / "markers.json")
     layout.save(markers)
     video = str(d / "clip.avi")
-    fps = 20.0
+    fps = 15.0
     opts = RenderOptions(fps=fps, dropout=0.1, occlusions=[OCCLUSION], exposure_s=0.01,
                          blur_samples=2, t_start=VIDEO_START, seed=3)
     meta = render_video(truth, video, robot, layout, opts, progress=False)

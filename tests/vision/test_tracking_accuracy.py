@@ -67,5 +67,5 @@ def test_raw_detections_are_accurate_and_filtered_columns_present(clip):
 def test_track_timestamps_come_from_the_file(clip):
     tr = read_track(clip.track)
     np.testing.assert_allclose(np.diff(tr["t"]), 1 / clip.fps, atol=1e-6)
-    assert tr.meta["fps_header"] == "20"
+    assert tr.meta["fps_header"] == "15"
     assert tr.meta["stopped"] == "end of video"

@@ -342,10 +342,27 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         RfG, _ = build(f_c, R_G, obs_)
         Ofl = [b[1] for b in blocks0]
 
+        # Gram pieces once: (A0 + g A1)^T (A0 + g A1) = M0 + g M1 + g^2 M2 (six columns)
+        A0s = [R.reshape(-1, 6) for R in Rf0]
+        A1s = [RG.reshape(-1, 6) - A0 for RG, A0 in zip(RfG, A0s, strict=True)]
+        M0 = sum(A.T @ A for A in A0s)
+        M1 = sum(A.T @ B + B.T @ A for A, B in zip(A0s, A1s, strict=True))
+        M2 = sum(B.T @ B for B in A1s)
+        b0 = sum(A.T @ O for A, O in zip(A0s, Ofl, strict=True))
+        b1 = sum(B.T @ O for B, O in zip(A1s, Ofl, strict=True))
+        cc = sum(float(O @ O) for O in Ofl)
+        fi, xi = prob.idx, prob.fixed_idx
+        rf = prob.fixed[xi]
+
         def cost_g(gain: float) -> float:
-            bl = [((R0 + gain * (RG - R0)).reshape(-1, 6), O)
-                  for R0, RG, O in zip(Rf0, RfG, Ofl, strict=True)]
-            return solve(bl)[1]
+            G = M0 + gain * M1 + gain**2 * M2
+            b = b0 + gain * b1
+            H = G[np.ix_(fi, fi)]
+            gv = b[fi] - G[np.ix_(fi, xi)] @ rf
+            c = cc - 2 * b[xi] @ rf + rf @ G[np.ix_(xi, xi)] @ rf
+            scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
+            x = prob.solve_gram(H, gv, scale)[fi]
+            return float(c - 2 * gv @ x + x @ H @ x)
 
         g_opt = optimize.minimize_scalar(cost_g, bounds=(0.0, 1.0), method="bounded",
                                          options={"xatol": 1e-4}).x
@@ -362,19 +379,22 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
             f_c = min(f_c, 0.5 * ring.f0_hz)
     # Clock alignment on every trial (the lag is one number, but m_x is sensitive to a
     # tenth of a millisecond of it), then the regressor again at that lag.
-    # Clock alignment on every trial (m_x is sensitive to a tenth of a millisecond), then
+    # Clock alignment (m_x is sensitive to a tenth of a millisecond), then
     # the regressor again with the shape interpolated at that lag: the shape, not the
     # force, is what gets moved in time (shifting even the low-passed force by
     # interpolation left a 2 % bias in rho_m_x in the noiseless test).
     lag = opts.lag_s or 0.0
     if opts.lag_s is None:
-        R0 = regress(prepared)
+        # ten trials (directions alternate, so both are in) pin the lag as well as forty
+        sub = list(range(min(len(trials), 10)))
+        R0 = regress([prepared[i] for i in sub])
+        o0 = [obs[i] for i in sub]
         lap("regressor")
-        lag = search_lag(f_c, R0, obs)
+        lag = search_lag(f_c, R0, o0)
         if ring is not None and opts.mount == "model":
             # once more with the mount's ring in the model (the ring shifts the phase)
-            _, R0h = mount_model(ring, R0, obs)
-            lag = search_lag(f_c, R0h, obs)
+            _, R0h = mount_model(ring, R0, o0)
+            lag = search_lag(f_c, R0h, o0)
         del R0
         lap("align")
     if lag != 0.0:
@@ -400,10 +420,12 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
             RGf, _ = build(f_c, [unit.filter(R, fs) for R in Rs], Os)
             A1 = np.concatenate([R.reshape(-1, 6)[:, prob.idx] for R in RGf]) - A0
             A = np.hstack([A0, A1])
-            sol, *_ = np.linalg.lstsq(A / np.linalg.norm(A, axis=0).clip(1e-300), y_s,
-                                      rcond=None)
-            res = y_s - (A / np.linalg.norm(A, axis=0).clip(1e-300)) @ sol
-            return float(res @ res)
+            A = A / np.linalg.norm(A, axis=0).clip(1e-300)
+            # normal equations (8 x 8, unit columns, a whisker of ridge): the residual only
+            G = A.T @ A
+            b = A.T @ y_s
+            sol = np.linalg.solve(G + 1e-10 * np.eye(len(G)), b)
+            return float(y_s @ y_s - b @ sol)
 
         f0, z0 = ring.f0_hz, ring.zeta
         p = optimize.minimize(cost_ring, [f0, z0], method="Nelder-Mead", options={

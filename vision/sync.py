@@ -273,40 +273,51 @@ def find_pattern(t: np.ndarray, on: np.ndarray, bits: np.ndarray, period: float,
     return events
 
 
-def _pair_events(tv: np.ndarray, tl: np.ndarray, hint_offset: float | None
-                 ) -> tuple[np.ndarray, np.ndarray, str]:
-    """Pair flashes seen in the video with sync records of the log. The camera may have
-    started after the first flash or stopped before the last: try every index shift and
-    keep the one whose pairs fit t_log = a + b t_video best (most pairs first)."""
-    if len(tv) == 1 and len(tl) == 1:
-        return tv, tl, "one flash"
-    if len(tv) == 1:
-        if hint_offset is None:
-            return tv, tl[:1], "ambiguous: one flash in the video, several in the log; " \
-                "took the first (give --offset or keep both flashes in view)"
-        k = int(np.argmin(np.abs(tl - (tv[0] + hint_offset))))
-        return tv, tl[k:k + 1], "one flash, chosen with the cross-correlation estimate"
-    best = None
+def _pair_events(tv: np.ndarray, tl: np.ndarray, hint_offset: float | None,
+                 span: tuple[float, float], T: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """Pair flashes seen in the video (tv) with sync records of the log (tl).
+
+    The camera may start after the first flash or stop before the last, so every index
+    shift is tried. A pairing is judged, in order, by: how many logged flashes it puts
+    inside the video (span, with the pattern length T to spare) without them being seen
+    (none, if it is right), how many pairs it makes, how close its clock rate is to 1,
+    and the fit residual. Periodic flashes leave shifts that are equally good; then the
+    cross-correlation estimate `hint_offset` decides, and without it the result says it
+    is ambiguous."""
+    tv, tl = np.sort(tv), np.sort(tl)
+    cands = []
     for shift in range(-(len(tv) - 1), len(tl)):
-        j = np.arange(len(tv))
-        k = j + shift
+        k = np.arange(len(tv)) + shift
         ok = (k >= 0) & (k < len(tl))
-        if ok.sum() < min(2, len(tv)):
+        if not ok.any():
             continue
         a_v, a_l = tv[ok], tl[k[ok]]
-        if ok.sum() >= 2:
+        if ok.sum() >= 2 and a_v[-1] - a_v[0] > 1.0:
             b, a = np.polyfit(a_v, a_l, 1)
-            if abs(b - 1) > 0.01:          # a clock 1 % off is no camera: wrong pairing
-                continue
-            res = float(np.max(np.abs(a_l - (a + b * a_v))))
         else:
-            res = 0.0
-        key = (-int(ok.sum()), res)
-        if best is None or key < best[0]:
-            best = (key, a_v, a_l, shift)
-    if best is None:
+            b, a = 1.0, float(np.mean(a_l - a_v))
+        if abs(b - 1) > 5e-3:          # 0.5 %: no camera clock is that far off
+            continue
+        res = float(np.max(np.abs(a_l - (a + b * a_v))))
+        if res > 0.2:                  # the spacings do not match
+            continue
+        in_video = (tl - a) / b
+        unseen = int(np.sum((in_video > span[0] + T) & (in_video < span[1] - T))) \
+            - int(ok.sum())
+        cands.append(((max(unseen, 0), -int(ok.sum())), abs(b - 1), res, a, a_v, a_l, shift))
+    if not cands:
         return tv[:1], tl[:1], "flash spacing does not match the log's; used the first"
-    return best[1], best[2], f"{len(best[1])} flashes paired (index shift {best[3]})"
+    cands.sort(key=lambda c: (c[0], c[1] > 2e-4, c[2]))
+    best = cands[0]
+    tied = [c for c in cands if c[0] == best[0]]
+    if len(tied) > 1:
+        if hint_offset is None:
+            return best[4], best[5], (f"ambiguous: {len(tied)} pairings fit equally "
+                                      "(periodic flashes); took the first")
+        best = min(tied, key=lambda c: abs(c[3] - hint_offset))
+        return best[4], best[5], (f"{len(best[4])} flashes paired (index shift {best[6]}), "
+                                  "chosen with the cross-correlation estimate")
+    return best[4], best[5], f"{len(best[4])} flashes paired (index shift {best[6]})"
 
 
 def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
@@ -332,8 +343,9 @@ def sync_led(t: np.ndarray, sig: np.ndarray, t_log_events: np.ndarray,
     if len(t_log_events) == 0:
         raise SyncError("the log has no sync record to match the LED flashes with")
     tv_all = np.array([e[0] for e in events])
-    tv, tl, pairing = _pair_events(tv_all, np.sort(np.asarray(t_log_events, dtype=float)),
-                                   hint_offset)
+    tv, tl, pairing = _pair_events(tv_all, np.asarray(t_log_events, dtype=float),
+                                   hint_offset, (float(t[0]), float(t[-1])),
+                                   len(bits) * period)
     n = len(tv)
     if n >= 2 and tv[-1] - tv[0] > 1.0:
         b, a = np.polyfit(tv, tl, 1)

@@ -67,12 +67,33 @@ def test_led_sync_pairs_flashes_when_the_camera_missed_one():
     res = sync_led(t, sig, t_log)
     assert abs(res.offset_s - offset) < 1 / fps
     assert "shift 1" in res.detail["pairing"]
-    # One flash seen, several logged: ambiguous unless a rough estimate is given.
-    one = np.where(t < 10, sig, 0.0)
-    amb = sync_led(t, one, t_log)
+    # The camera stopped after 10 s: one flash seen, three logged. Any of them fits, so
+    # it is ambiguous unless a rough estimate (cross-correlation) is given.
+    short = t < 10
+    amb = sync_led(t[short], sig[short], t_log)
     assert "ambiguous" in amb.detail["pairing"] and amb.confidence <= 0.5
-    good = sync_led(t, one, t_log, hint_offset=offset + 0.3)
+    good = sync_led(t[short], sig[short], t_log, hint_offset=offset + 0.3)
     assert abs(good.offset_s - offset) < 1 / fps
+    # Periodic flashes (every 10 s) recorded in part: shifting the pairing by one flash
+    # fits as well, so the motion (cross-correlation) must decide.
+    t2 = np.arange(0, 35, 1 / fps)
+    seen2 = np.array([5.0, 15.0, 25.0])
+    sig2 = np.zeros_like(t2)
+    for s in seen2:
+        k = np.floor((t2 - s) / period).astype(int)
+        inside = (k >= 0) & (k < len(bits))
+        sig2[inside] = 200 * bits[k[inside]]
+    log2 = np.array([-5.0, 5.0, 15.0, 25.0, 35.0]) + 100.0   # 4 flashes + one after the end
+    assert "ambiguous" in sync_led(t2, sig2, log2).detail["pairing"]
+    res2 = sync_led(t2, sig2, log2, hint_offset=101.5)
+    assert abs(res2.offset_s - 100.0) < 1 / fps, res2.detail["pairing"]
+    # A pairing that would put a logged flash inside the video unseen is rejected: with
+    # the video running on after its last flash, only offset 100 explains it.
+    t3 = np.arange(0, 40, 1 / fps)             # the video runs on 15 s past its last flash
+    sig3 = np.concatenate([sig2, np.zeros(len(t3) - len(t2))])
+    res3 = sync_led(t3, sig3, np.array([95.0, 105.0, 115.0, 125.0]))
+    assert abs(res3.offset_s - 100.0) < 1 / fps and "ambiguous" not in \
+        res3.detail["pairing"]
 
 
 def test_led_auto_search_and_region(clip, tmp_path):

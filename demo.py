@@ -49,7 +49,7 @@ class Plan:
 
 
 QUICK = Plan(trials=4, bootstrap=40, gaits_quick=True, mission_scale=0.45,
-             mission_timeout_s=900.0, video_s=40.0, video_fps=15.0, video_size="640x480")
+             mission_timeout_s=900.0, video_s=40.0, video_fps=15.0, video_size="960x720")
 FULL = Plan(trials=20, bootstrap=200, gaits_quick=False, mission_scale=1.0,
             mission_timeout_s=1800.0, video_s=120.0, video_fps=23.976, video_size="960x720")
 
@@ -115,9 +115,12 @@ def stage_rig(demo: Demo) -> None:
     (rig / "plan.json").write_text(plan_text)
     demo.summary["observability"] = json.loads(plan_text)
     coeffs = rig / "coeffs.json"
+    # --mount cutoff low-passes below the cantilever ring, as the thesis did: modelling the
+    # ring fits tighter, but its estimate is shared by every trial, so a bootstrap over
+    # trials cannot see its error and the interval then misses the truth (docs/rig.md)
     demo.amoebot("rig-fit", "rig", "fit", session, "--model", "mass-quadratic", "--out",
                  coeffs, "--plots", rig / "plots", "--bootstrap", demo.plan.bootstrap,
-                 "--seed", demo.seed, inputs=str(session))
+                 "--mount", "cutoff", "--seed", demo.seed, inputs=str(session))
     fitted = _read_json(coeffs, "rig-fit")
     from amoebot.shared.robot import load_robot
 
@@ -203,8 +206,9 @@ def stage_video(demo: Demo) -> None:
                  start, "--end", end, "--seed", demo.seed, "--dropout", 0.05, "--quiet",
                  inputs=str(truth))
     calib = vdir / "calib.json"
-    demo.amoebot("vision-calibrate", "vision", "calibrate", clip, "--out", calib,
-                 inputs=str(clip))
+    layout = Path(f"{clip}.markers.json")  # the renderer writes the corner-marker layout
+    demo.amoebot("vision-calibrate", "vision", "calibrate", clip, "--tank-markers", layout,
+                 "--out", calib, inputs=str(clip))
     track = vdir / "track.csv"
     demo.amoebot("vision-track", "vision", "track", clip, "--calib", calib, "--out", track,
                  "--quiet", inputs=str(clip))
@@ -219,8 +223,10 @@ def stage_video(demo: Demo) -> None:
                  vdir, inputs=str(track))
 
     # tracking error against the emulator's ground truth: video time t_v shows truth time
-    # start + t_v (the renderer's first frame is at `start`)
+    # t_first + t_v (the renderer records where its first frame is)
     from amoebot.shared.track_file import read_track
+
+    start = float(_read_json(Path(f"{clip}.render.json"), "vision-render")["t_first"])
 
     trk = read_track(track)
     t_v = np.asarray(trk["t"])
@@ -253,8 +259,25 @@ def stage_video(demo: Demo) -> None:
         "drift": sync_res.get("drift"),
         "confidence": sync_res.get("confidence"),
     }
-    vfile = vdir / "validation.json"
-    demo.summary["validation"] = _read_json(vfile, "vision-validate") if vfile.exists() else {}
+    demo.summary["validation"] = _validation_rows(vdir / "validation.csv")
+
+
+def _validation_rows(path: Path) -> list[dict[str, Any]]:
+    """Per gait cycle: tracked, model (from the logged shapes) and library displacement."""
+    import csv
+
+    lines = [ln for ln in path.read_text(encoding="utf-8").splitlines()
+             if ln.strip() and not ln.startswith("#")]
+    rows = []
+    for rec in csv.DictReader(lines):
+        row: dict[str, Any] = {"gait": rec.pop("gait")}
+        for k, v in rec.items():
+            try:
+                row[k] = float(v) if v != "" else None
+            except ValueError:
+                row[k] = v
+        rows.append(row)
+    return rows
 
 
 STAGES = [
@@ -303,8 +326,21 @@ def write_report(demo: Demo) -> Path:
             f"{t['frames']} frames. Sync by {y['method']}: error {y['error_s'] * 1000:.1f} ms "
             f"({y['error_frames']:.2f} frames)."
         )
-        rep.figures([demo.out / "video" / "overlay-summary.png",
-                     demo.out / "video" / "validation.png"])
+        rep.figures([demo.out / "video" / "overlay-summary.png"])
+    if s.get("validation"):
+        rep.section("5. Does the rig-identified model predict free swimming?",
+                    "Per gait cycle in the video: displacement tracked from the video, "
+                    "predicted by the model from the logged shapes, and by the gait library "
+                    "(body frame at the cycle start; mm, deg).")
+        rep.raw(table(
+            ["gait", "cycle", "dx tracked", "dx model", "dx library", "dy tracked",
+             "dy model", "dθ tracked", "dθ model"],
+            [(v["gait"], int(v["cycle"]), v["tracked_dx"] * 1e3, v["model_dx"] * 1e3,
+              v["library_dx"] * 1e3, v["tracked_dy"] * 1e3, v["model_dy"] * 1e3,
+              math.degrees(v["tracked_dtheta"]), math.degrees(v["model_dtheta"]))
+             for v in s["validation"] if v.get("tracked_dx") is not None],
+        ))
+        rep.figures([demo.out / "video" / "validation.png"])
     return rep.write(demo.out / "report.html", s)
 
 

@@ -55,6 +55,9 @@ def file_sha256(path: str | Path) -> str | None:
         return None
 
 
+_WALL_KEYS = ("wall", "started_wall")
+
+
 def _clean(v: Any) -> Any:
     """numpy scalars/arrays -> plain JSON values (floats rounded to 9 significant digits)."""
     if isinstance(v, np.ndarray):
@@ -106,7 +109,11 @@ class PilotLogWriter:
         return self._clock() - self._t0
 
     def _write_line(self, obj: dict[str, Any]) -> None:
-        data = (json.dumps(_clean(obj), separators=(",", ":")) + "\n").encode()
+        # wall-clock stamps are ~1.8e9 s: 9 significant digits would keep only 10 s, so
+        # they are rounded to the microsecond instead
+        clean = {k: (round(float(v), 6) if k in _WALL_KEYS and v is not None else _clean(v))
+                 for k, v in obj.items()}
+        data = (json.dumps(clean, separators=(",", ":")) + "\n").encode()
         with self._lock:
             if self._fd < 0:
                 return  # closed: late records from a stopping thread are dropped

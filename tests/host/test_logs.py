@@ -164,3 +164,16 @@ def test_pilot_export_mat(tmp_path):
     assert float(m["joystick"].forward) == 0.5
     assert m["window"].shapes.shape == (10, 3)
     assert str(m["gait"].gait) == "forward"
+
+
+def test_pilot_wall_clock_keeps_milliseconds(tmp_path):
+    """Wall stamps (~1.8e9 s) survive the round trip to the microsecond, not to 10 s."""
+    walls = iter([1797161040.123456, 1797161041.654321, 1797161042.5])
+    w = PilotLogWriter(tmp_path / "w.jsonl", wall=lambda: next(walls))
+    w.note("a")
+    w.note("b")
+    w.close()
+    log = read_pilot_log(tmp_path / "w.jsonl")
+    assert log.header["started_wall"] == 1797161040.123456
+    walls = [r["wall"] for r in log.records if r["type"] == "note"]
+    np.testing.assert_allclose(walls, [1797161041.654321, 1797161042.5], rtol=0, atol=1e-6)

@@ -26,6 +26,7 @@ import numpy as np
 from amoebot import __version__
 from amoebot.demo_report import Report, table
 from amoebot.shared.errors import AmoebotError
+from amoebot.shared.fileio import atomic_write_text, jsonable
 
 COEFFS = ("rho_m_x", "rho_m_y", "rho_l_x", "rho_l_y", "rho_q_x", "rho_q_y")
 
@@ -375,17 +376,6 @@ def demo(ctx: click.Context, out_dir: str, quick: bool, seed: int) -> None:
 
 
 def _write_summary(d: Demo) -> None:
-    path = d.out / "summary.json"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"format": "amoebot-demo-summary", "version": 1,
-                               "software": f"amoebot {__version__}", **d.summary},
-                              indent=2, default=_json_default), encoding="utf-8")
-    tmp.replace(path)
-
-
-def _json_default(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    return str(v)
+    doc = {"format": "amoebot-demo-summary", "version": 1,
+           "software": f"amoebot {__version__}", **d.summary}
+    atomic_write_text(d.out / "summary.json", json.dumps(jsonable(doc), indent=2) + "\n")

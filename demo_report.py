@@ -9,6 +9,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from amoebot.shared.fileio import atomic_write_text, jsonable
+
 
 def _img(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
@@ -67,10 +69,7 @@ class Report:
             f"</title><style>{css}</style></head><body><h1>{html.escape(self.title)}</h1>"
             + "".join(self.parts)
             + "<h2>Summary (JSON)</h2><pre>"
-            + html.escape(json.dumps(summary, indent=2))
+            + html.escape(json.dumps(jsonable(summary), indent=2))
             + "</pre></body></html>"
         )
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(doc, encoding="utf-8")
-        tmp.replace(path)
-        return path
+        return atomic_write_text(path, doc)

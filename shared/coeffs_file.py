@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,7 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import atomic_write_text, jsonable
 from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS, Coefficients
 
 FORMAT = "amoebot-coefficients"
@@ -48,21 +47,6 @@ def _per_name(src: Any, what: str) -> dict[str, Any]:
     if arr.shape[0] != len(COEFF_NAMES):
         raise ValueError(f"{what}: expected {len(COEFF_NAMES)} entries, got {arr.shape}")
     return {n: arr[i].tolist() for i, n in enumerate(COEFF_NAMES)}
-
-
-def _jsonable(x: Any) -> Any:
-    """numpy scalars/arrays -> plain JSON; NaN/inf -> None (JSON has no NaN)."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def write_coefficients(
@@ -106,21 +90,7 @@ def write_coefficients(
         "created": meta.pop("created", datetime.now(UTC).isoformat(timespec="seconds")),
     }
     doc.update(meta)
-    text = json.dumps(_jsonable(doc), indent=2) + "\n"
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; data files are for sharing
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
+    return atomic_write_text(path, json.dumps(jsonable(doc), indent=2) + "\n")
 
 
 def _number(src: str, field: str, x: Any, unit: str, *, allow_none: bool = False) -> Any:

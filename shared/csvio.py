@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import atomic_write_text
 
 
 def read_table(
@@ -98,13 +97,4 @@ def write_table(
     buf.write("\n".join(head) + "\n")
     buf.write(",".join(names) + "\n")
     np.savetxt(buf, arr, delimiter=",", fmt=fmt)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(buf.getvalue())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
+    return atomic_write_text(p, buf.getvalue())

@@ -30,7 +30,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -40,6 +39,7 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import atomic_write_text, jsonable
 from amoebot.sysid_rig.geometry import RigGeometry
 
 SESSION_FORMAT = "amoebot-rig-session"
@@ -66,34 +66,6 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; data files are for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
-
-
 def trial_name(index: int, direction: str, state: str = "") -> str:
     suffix = {"": ".csv", "part": ".part.csv", "incomplete": ".incomplete.csv"}[state]
     return f"trial_{index:03d}_{direction}{suffix}"
@@ -108,7 +80,7 @@ class TrialWriter:
         self.samples = 0
         self._f = open(self.part, "w", encoding="utf-8")
         head = {"index": index, "direction": direction, "started": now_iso(), **meta}
-        self._f.write(f"{TRIAL_MAGIC}\n{_UNITS_LINE}\n# meta: {json.dumps(_jsonable(head))}\n")
+        self._f.write(f"{TRIAL_MAGIC}\n{_UNITS_LINE}\n# meta: {json.dumps(jsonable(head))}\n")
         self._f.write(",".join(COLUMNS) + "\n")
         self._f.flush()
 
@@ -122,7 +94,7 @@ class TrialWriter:
 
     def close(self, status: str = "complete", **info: Any) -> Path:
         end = {"status": status, "samples": self.samples, "ended": now_iso(), **info}
-        self._f.write(f"# end: {json.dumps(_jsonable(end))}\n")
+        self._f.write(f"# end: {json.dumps(jsonable(end))}\n")
         self._f.flush()
         os.fsync(self._f.fileno())
         self._f.close()
@@ -266,7 +238,7 @@ def new_session_meta(
 def write_session_meta(directory: str | Path, meta: dict[str, Any]) -> None:
     d = Path(directory)
     meta["updated"] = now_iso()
-    atomic_write_text(d / "session.json", json.dumps(_jsonable(meta), indent=2) + "\n")
+    atomic_write_text(d / "session.json", json.dumps(jsonable(meta), indent=2) + "\n")
 
 
 def read_session_meta(directory: str | Path) -> dict[str, Any]:

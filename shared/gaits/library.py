@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import jsonable
 from amoebot.shared.gaits import fourier, joystick
 from amoebot.shared.gaits.field import ControlField
 
@@ -128,20 +129,6 @@ def _sha(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
-
-
 def library_arrays(lib: GaitLibrary) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
     first = next((f for f in lib.fields.values() if f.grid is not None), None)
@@ -189,7 +176,7 @@ def save_library(path: str | os.PathLike, lib: GaitLibrary) -> str:
     meta["gaits"] = [gait_meta(g) for g in lib.gaits.values()]
     meta["arrays"] = {k: {"shape": list(a.shape), "dtype": str(a.dtype), "sha256": _sha(a)}
                       for k, a in arrays.items()}
-    blob = json.dumps(_jsonable(meta), indent=1, allow_nan=False).encode()
+    blob = json.dumps(jsonable(meta), indent=1, allow_nan=False).encode()
     arrays["meta"] = np.frombuffer(blob, dtype=np.uint8)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

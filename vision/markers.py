@@ -109,11 +109,10 @@ class TankMarkers:
 
 
 def write_json_atomic(path: str | Path, obj: Any) -> None:
-    tmp = f"{path}.tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(obj, f, indent=1)
-        f.write("\n")
-    os.replace(tmp, path)
+    """JSON (numpy values converted) written atomically (shared/fileio.py)."""
+    from amoebot.shared.fileio import atomic_write_text, jsonable
+
+    atomic_write_text(path, json.dumps(jsonable(obj), indent=1) + "\n")
 
 
 def _num(src: str, where: str, v: Any, unit: str, positive: bool = False) -> float:

@@ -70,10 +70,9 @@ def write_track(path: str | Path, columns: dict[str, Any], meta: dict[str, str])
     lines += [f"# {k}: {v}" for k, v in meta.items()]
     lines.append(",".join(COLUMNS))
     lines += [f"{r},{qq}" for r, qq in zip(rows, q, strict=True)]
-    tmp = f"{path}.tmp"
-    with open(tmp, "w", encoding="utf-8", newline="\n") as f:
-        f.write("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    from amoebot.shared.fileio import atomic_write_text
+
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def read_track(path: str | Path) -> Track:

@@ -124,20 +124,23 @@ def summarise(cyc: list[Cycle], include_transitions: bool = False) -> list[dict[
 
 
 def write_cycles_csv(cyc: list[Cycle], path: str) -> None:
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
-        f.write("# amoebot validation v1\n# units: t s (log clock), dx m, dy m (body frame at "
-                "cycle start), dtheta rad\n")
-        w = csv.writer(f)
-        w.writerow(["gait", "cycle", "t0", "t1", "transition", "observed",
-                    "tracked_dx", "tracked_dy", "tracked_dtheta",
-                    "model_dx", "model_dy", "model_dtheta",
-                    "library_dx", "library_dy", "library_dtheta"])
-        for c in cyc:
-            w.writerow([c.gait, c.index, f"{c.t0:.4f}", f"{c.t1:.4f}", int(c.transition),
-                        int(c.observed),
-                        *(f"{v:.6g}" for v in (*c.tracked, *c.model, *c.library))])
-    os.replace(tmp, path)
+    import io
+
+    from amoebot.shared.fileio import atomic_write_text
+
+    f = io.StringIO()
+    f.write("# amoebot validation v1\n# units: t s (log clock), dx m, dy m (body frame at "
+            "cycle start), dtheta rad\n")
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(["gait", "cycle", "t0", "t1", "transition", "observed",
+                "tracked_dx", "tracked_dy", "tracked_dtheta",
+                "model_dx", "model_dy", "model_dtheta",
+                "library_dx", "library_dy", "library_dtheta"])
+    for c in cyc:
+        w.writerow([c.gait, c.index, f"{c.t0:.4f}", f"{c.t1:.4f}", int(c.transition),
+                    int(c.observed),
+                    *(f"{v:.6g}" for v in (*c.tracked, *c.model, *c.library))])
+    atomic_write_text(path, f.getvalue())
 
 
 def plot_validation(rows: list[dict[str, Any]], cyc: list[Cycle], path: str) -> None:

@@ -35,7 +35,13 @@ class ActuatorPlant:
         self.lo = np.asarray(robot.r_min, dtype=float)
         self.hi = np.asarray(robot.r_max, dtype=float)
         self._vmax, self._lo, self._hi = self.vmax.tolist(), self.lo.tolist(), self.hi.tolist()
-        r0 = 0.5 * (self.lo + self.hi) if r0 is None else np.asarray(r0, dtype=float)
+        if r0 is None:
+            # servos mid-range (they report their position); the actuator where the
+            # firmware assumes it is at boot, fully retracted: it has no feedback, and a
+            # plant starting elsewhere made telemetry D wrong by up to 5 cm
+            r0 = 0.5 * (self.lo + self.hi)
+            r0[2] = float(robot.actuator.to_D(0))
+        r0 = np.asarray(r0, dtype=float)
         self.r = np.clip(r0, self.lo, self.hi).astype(float)
         self.goal = self.r.copy()
         self.rdot = np.zeros(3)

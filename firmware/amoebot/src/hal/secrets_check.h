@@ -8,7 +8,7 @@
 #define AMB_AP_SSID "AmoeBot"
 #endif
 #elif defined(AMB_STANDIN_TYPECHECK)
-#include "standin_secrets.h"  // host type check only (firmware/host/standin)
+#include "standin_typecheck_credentials.h"  // host type check only (firmware/host/standin)
 #define AMB_AP_SSID SECRET_SSID
 #define AMB_AP_PASS SECRET_PASS
 #elif __has_include("../../arduino_secrets.h")

@@ -13,13 +13,12 @@ lengths m, speeds rad/s and m/s, as the names say.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from amoebot.shared import protocol
+from amoebot.shared.fileio import atomic_write_text
 from amoebot.shared.robot import Robot, load_robot
 
 HEADER_PATH = Path(__file__).resolve().parent / "amoebot" / "src" / "core" / "amoebot_config.h"
@@ -198,11 +197,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 1
         return 0
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".cfg")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, out)
+    atomic_write_text(out, text)
     print(f"wrote {out}")
     return 0
 

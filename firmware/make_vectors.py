@@ -19,14 +19,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import struct
 import sys
-import tempfile
 import zlib
 from pathlib import Path
 from typing import Any
 
+from amoebot.shared.fileio import atomic_write_text
 from amoebot.shared.robot import load_robot
 
 VECTOR_DIR = Path(__file__).resolve().parent.parent / "shared" / "vectors"
@@ -255,12 +254,7 @@ def legacy_vectors() -> dict[str, Any]:
 
 
 def _write(path: Path, obj: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".vec")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh, indent=1)
-        fh.write("\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(obj, indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:

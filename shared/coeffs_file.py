@@ -25,7 +25,7 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text, jsonable
+from amoebot.shared.fileio import atomic_write_text, jsonable, read_json_object
 from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS, Coefficients
 
 FORMAT = "amoebot-coefficients"
@@ -108,16 +108,7 @@ def read_coefficients(path: str | Path) -> tuple[Coefficients, dict[str, Any]]:
     ``quality``, ``session_sha256``, ``software``, ``created`` and any extra keys.
     """
     src = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read coefficients file ({exc.strerror})") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"{src}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-    if not isinstance(doc, dict):
-        raise FileFormatError(f"{src}: top level must be a JSON object")
+    doc = read_json_object(path, "coefficients file")
     if doc.get("format") != FORMAT:
         raise FileFormatError(f"{src}: format must be {FORMAT!r}, got {doc.get('format')!r}")
     if doc.get("version") != VERSION:

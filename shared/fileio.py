@@ -1,4 +1,5 @@
-"""The two things every file writer here needs: an atomic write and JSON-safe values.
+"""What every file reader and writer here needs: atomic writes, JSON-safe values, and
+JSON files read with errors that name the file.
 
 A file is written to a temporary name in its own folder, flushed to disk and moved over
 the target with ``os.replace``, so a reader (or a crash) never sees half a file.
@@ -6,22 +7,29 @@ the target with ``os.replace``, so a reader (or a crash) never sees half a file.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
+from amoebot.shared.errors import FileFormatError
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically; create the folder if needed."""
+
+@contextmanager
+def atomic_file(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path`` (``mode`` "w" text UTF-8 or "wb"); on a clean
+    exit it is synced and moved over ``path``, on an error it is removed."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes it private; data files are for sharing
@@ -29,7 +37,13 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return p
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; create the folder if needed."""
+    with atomic_file(path, "w") as f:
+        f.write(text)
+    return Path(path)
 
 
 def jsonable(x: Any) -> Any:
@@ -45,3 +59,19 @@ def jsonable(x: Any) -> Any:
     if isinstance(x, float) and not np.isfinite(x):
         return None
     return x
+
+
+def read_json_object(path: str | Path, what: str) -> dict[str, Any]:
+    """A JSON file whose top level is an object; ``what`` names it in the errors."""
+    src = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise FileFormatError(f"{src}: cannot read {what} ({exc.strerror})") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{src}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    if not isinstance(doc, dict):
+        raise FileFormatError(f"{src}: top level must be a JSON object")
+    return doc

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import atomic_file
 
 FORMAT = "amoebot-pilot-log"
 VERSION = 1
@@ -335,8 +336,6 @@ def export_mat(log_path: str | Path, out_path: str | Path) -> str:
 
     log = read_pilot_log(log_path)
     out = str(out_path)
-    tmp = out + ".tmp"
-    with open(tmp, "wb") as f:
+    with atomic_file(out, "wb") as f:
         savemat(f, log.to_mat_dict(), do_compression=True)
-    os.replace(tmp, out)
     return out

@@ -21,7 +21,6 @@ tracking needs no other file.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ import cv2
 import numpy as np
 
 from amoebot.shared.errors import AmoebotError, FileFormatError
+from amoebot.shared.fileio import read_json_object
 from amoebot.vision.camera import undistort_pixels
 from amoebot.vision.detect import MarkerDetector
 from amoebot.vision.markers import TankMarkers, aruco_dictionary, write_json_atomic
@@ -93,13 +93,8 @@ def load_calibration(path: str | Path) -> Calibration:
     from amoebot.vision.markers import parse_tank_markers
 
     src = str(path)
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read calibration ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"{src}: not valid JSON ({exc.msg})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
+    data = read_json_object(path, "calibration")
+    if data.get("format") != FORMAT:
         raise FileFormatError(f"{src}: not a calibration file (format must be {FORMAT!r}; "
                               f"make one with `amoebot vision calibrate`)")
     try:

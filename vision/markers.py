@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import atomic_write_text, jsonable, read_json_object
 
 FORMAT = "amoebot-tank-markers"
 VERSION = 1
@@ -110,8 +111,6 @@ class TankMarkers:
 
 def write_json_atomic(path: str | Path, obj: Any) -> None:
     """JSON (numpy values converted) written atomically (shared/fileio.py)."""
-    from amoebot.shared.fileio import atomic_write_text, jsonable
-
     atomic_write_text(path, json.dumps(jsonable(obj), indent=1) + "\n")
 
 
@@ -137,14 +136,7 @@ def _pair(src: str, where: str, v: Any) -> tuple[float, float]:
 
 def load_tank_markers(path: str | Path) -> TankMarkers:
     """Read and validate a tank-marker layout file (see the module docstring)."""
-    src = str(path)
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read tank-marker file ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"{src}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-    return parse_tank_markers(data, src)
+    return parse_tank_markers(read_json_object(path, "tank-marker file"), str(path))
 
 
 def parse_tank_markers(data: Any, src: str) -> TankMarkers:

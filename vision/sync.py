@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from amoebot.shared.errors import AmoebotError, FileFormatError
+from amoebot.shared.fileio import read_json_object
 from amoebot.vision.markers import write_json_atomic
 
 FORMAT = "amoebot-vision-sync"
@@ -83,14 +84,9 @@ class SyncResult:
 
 
 def load_sync(path: str) -> SyncResult:
-    import json
-    from pathlib import Path
 
-    try:
-        d = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise FileFormatError(f"{path}: cannot read sync file ({exc})") from None
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
+    d = read_json_object(path, "sync file")
+    if d.get("format") != FORMAT:
         raise FileFormatError(f"{path}: not a sync file (format must be {FORMAT!r})")
     try:
         return SyncResult(str(d["method"]), float(d["offset_s"]), float(d.get("drift", 0.0)),

@@ -19,13 +19,13 @@ Layout::
 from __future__ import annotations
 
 import io
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import atomic_file, atomic_write_text
 
 MAGIC = "# amoebot track v1"
 COLUMNS = ("t", "x", "y", "theta", "frame", "det_x", "det_y", "det_theta",
@@ -70,7 +70,6 @@ def write_track(path: str | Path, columns: dict[str, Any], meta: dict[str, str])
     lines += [f"# {k}: {v}" for k, v in meta.items()]
     lines.append(",".join(COLUMNS))
     lines += [f"{r},{qq}" for r, qq in zip(rows, q, strict=True)]
-    from amoebot.shared.fileio import atomic_write_text
 
     atomic_write_text(path, "\n".join(lines) + "\n")
 
@@ -141,9 +140,7 @@ def export_track_mat(track: Track, out_path: str | Path) -> str:
     data["quality"] = np.array(track["quality"], dtype=object)
     units = {c: UNITS[c] for c in COLUMNS}
     out = str(out_path)
-    tmp = out + ".tmp"
-    with open(tmp, "wb") as f:
+    with atomic_file(out, "wb") as f:
         savemat(f, {"track": data, "units": units, "meta": dict(track.meta)},
                 do_compression=True)
-    os.replace(tmp, out)
     return out

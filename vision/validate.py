@@ -15,13 +15,13 @@ change is marked as a transition (the control field is still converging on the g
 from __future__ import annotations
 
 import csv
-import os
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from amoebot.shared.errors import AmoebotError
+from amoebot.shared.fileio import atomic_file, atomic_write_text
 from amoebot.vision.kalman import wrap
 from amoebot.vision.logtime import gait_segments
 
@@ -126,7 +126,6 @@ def summarise(cyc: list[Cycle], include_transitions: bool = False) -> list[dict[
 def write_cycles_csv(cyc: list[Cycle], path: str) -> None:
     import io
 
-    from amoebot.shared.fileio import atomic_write_text
 
     f = io.StringIO()
     f.write("# amoebot validation v1\n# units: t s (log clock), dx m, dy m (body frame at "
@@ -165,7 +164,6 @@ def plot_validation(rows: list[dict[str, Any]], cyc: list[Cycle], path: str) -> 
     axes[0].legend(fontsize=8)
     fig.suptitle("tracked vs. predicted motion per gait cycle")
     fig.tight_layout()
-    tmp = path + ".tmp"
-    fig.savefig(tmp, format="png", dpi=110)
+    with atomic_file(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)

@@ -23,7 +23,6 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import jsonable
+from amoebot.shared.fileio import atomic_file, jsonable
 from amoebot.shared.gaits import fourier, joystick
 from amoebot.shared.gaits.field import ControlField
 
@@ -179,18 +178,8 @@ def save_library(path: str | os.PathLike, lib: GaitLibrary) -> str:
     blob = json.dumps(jsonable(meta), indent=1, allow_nan=False).encode()
     arrays["meta"] = np.frombuffer(blob, dtype=np.uint8)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a library is a shared artefact
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 

@@ -9,12 +9,12 @@ assumed: rows follow numpy C order over (a_L, a_R, D) and ``gridAxes`` gives the
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from scipy.io import savemat
 
+from amoebot.shared.fileio import atomic_file
 from amoebot.shared.gaits.library import GaitLibrary
 
 
@@ -44,12 +44,6 @@ def export_mat(lib: GaitLibrary, path: str | os.PathLike) -> None:
                         "columns a0 a1 b1 ... a4 b4 over tau in [0, 2pi)",
              "pacing": "v(s_hat) coefficients a0 a1 b1 ..., clipped to [0.2, 1]"}
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mat", dir=path.parent or ".")
-    os.close(fd)
-    try:
-        savemat(tmp, {"gaits": arr, "units": units, "r_min": lib.r_min, "r_max": lib.r_max,
-                      "speed_max": lib.speed_max}, do_compression=True)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "wb") as fh:
+        savemat(fh, {"gaits": arr, "units": units, "r_min": lib.r_min, "r_max": lib.r_max,
+                     "speed_max": lib.speed_max}, do_compression=True)

@@ -98,3 +98,22 @@ def write_table(
     buf.write(",".join(names) + "\n")
     np.savetxt(buf, arr, delimiter=",", fmt=fmt)
     return atomic_write_text(p, buf.getvalue())
+
+
+class ColumnTable(dict):
+    """Columns of a read file by name (float arrays), with its ``path`` and header facts
+    (``meta``). Pose columns, where present, are x, y (m) and theta (rad)."""
+
+    def __init__(self, path: str, columns: dict[str, np.ndarray], meta: dict[str, str]):
+        super().__init__(columns)
+        self.path = path
+        self.meta = meta
+
+    @property
+    def n(self) -> int:
+        return int(self["t"].shape[0])
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(n, 3) x, y, theta (m, m, rad)."""
+        return np.stack([self[k] for k in ("x", "y", "theta")], axis=-1)

@@ -24,6 +24,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from amoebot.shared.csvio import ColumnTable
 from amoebot.shared.errors import FileFormatError
 
 MAGIC = "# amoebot truth log v1"
@@ -33,26 +34,15 @@ UNITS = {"t": "s", "x": "m", "y": "m", "theta": "rad", "a_L": "rad", "a_R": "rad
          "led": "0/1"}
 
 
-class TruthLog(dict):
+class TruthLog(ColumnTable):
     """A read truth log: a dict of one float array per column (``log["x"]``, m) plus the
     header facts as attributes: ``path``, ``tank_m`` (W, H in m) and ``meta`` (header
     lines as key -> text)."""
 
     def __init__(self, path: str, tank_m: tuple[float, float], columns: dict[str, np.ndarray],
                  meta: dict[str, str]) -> None:
-        super().__init__(columns)
-        self.path = path
+        super().__init__(path, columns, meta)
         self.tank_m = tank_m
-        self.meta = meta
-
-    @property
-    def n(self) -> int:
-        return int(self["t"].shape[0])
-
-    @property
-    def pose(self) -> np.ndarray:
-        """(n, 3) x, y, theta in the tank frame (m, m, rad)."""
-        return np.stack([self[k] for k in ("x", "y", "theta")], axis=-1)
 
     @property
     def shape(self) -> np.ndarray:

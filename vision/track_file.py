@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from amoebot.shared.csvio import ColumnTable
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.fileio import atomic_file, atomic_write_text
 
@@ -40,22 +41,9 @@ QUALITY = ("detected", "predicted", "gated", "reset")
 _NUMERIC = COLUMNS[:-1]
 
 
-class Track(dict):
+class Track(ColumnTable):
     """Columns as numpy arrays (``quality`` as a str array), plus ``meta`` (header facts)
     and ``path``."""
-
-    def __init__(self, path: str, columns: dict[str, np.ndarray], meta: dict[str, str]):
-        super().__init__(columns)
-        self.path = path
-        self.meta = meta
-
-    @property
-    def n(self) -> int:
-        return int(self["t"].shape[0])
-
-    @property
-    def pose(self) -> np.ndarray:
-        return np.column_stack([self["x"], self["y"], self["theta"]])
 
 
 def write_track(path: str | Path, columns: dict[str, Any], meta: dict[str, str]) -> None:

@@ -96,22 +96,14 @@ class Tank:
             return g, v, Contact(())
         pts = self.world_hull(g)
         walls = []
-        lo_x, hi_x = pts[:, 0].min(), pts[:, 0].max()
-        lo_y, hi_y = pts[:, 1].min(), pts[:, 1].max()
-        if lo_x <= 0.0:
-            g[0] -= lo_x
-            v[0] = max(v[0], 0.0)
-            walls.append("x0")
-        elif hi_x >= self.W:
-            g[0] -= hi_x - self.W
-            v[0] = min(v[0], 0.0)
-            walls.append("x1")
-        if lo_y <= 0.0:
-            g[1] -= lo_y
-            v[1] = max(v[1], 0.0)
-            walls.append("y0")
-        elif hi_y >= self.H:
-            g[1] -= hi_y - self.H
-            v[1] = min(v[1], 0.0)
-            walls.append("y1")
+        for k, (axis, size) in enumerate((("x", self.W), ("y", self.H))):
+            lo, hi = pts[:, k].min(), pts[:, k].max()
+            if lo <= 0.0:  # push back inside; keep only the velocity away from the wall
+                g[k] -= lo
+                v[k] = max(v[k], 0.0)
+                walls.append(f"{axis}0")
+            elif hi >= size:
+                g[k] -= hi - size
+                v[k] = min(v[k], 0.0)
+                walls.append(f"{axis}1")
         return g, v, Contact(tuple(walls))

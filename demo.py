@@ -116,12 +116,12 @@ def stage_rig(demo: Demo) -> None:
     (rig / "plan.json").write_text(plan_text)
     demo.summary["observability"] = json.loads(plan_text)
     coeffs = rig / "coeffs.json"
-    # --mount cutoff low-passes below the cantilever ring, as the thesis did: modelling the
-    # ring fits tighter, but its estimate is shared by every trial, so a bootstrap over
-    # trials cannot see its error and the interval then misses the truth (docs/rig.md)
+    # the default --mount model: the cantilever ring is fitted with the coefficients (and
+    # re-estimated in every bootstrap replicate); low-passing below it as the thesis did
+    # (--mount cutoff) leaves a mass-like bias of gain * (f / f0)^2 (docs/rig.md)
     demo.amoebot("rig-fit", "rig", "fit", session, "--model", "mass-quadratic", "--out",
                  coeffs, "--plots", rig / "plots", "--bootstrap", demo.plan.bootstrap,
-                 "--mount", "cutoff", "--seed", demo.seed, inputs=str(session))
+                 "--seed", demo.seed, inputs=str(session))
     fitted = _read_json(coeffs, "rig-fit")
     from amoebot.shared.robot import load_robot
 

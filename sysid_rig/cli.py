@@ -141,6 +141,9 @@ def sim_loadcell(port, host, coeffs_file, seed, primitive, sensor, rate, duratio
               help="Session directory.")
 @click.option("--loadcell", default=None,
               help="netft://HOST[:PORT]?cpf=..&cpt=..&rate=.. or serial:///dev/ttyUSB0?baud=..")
+@click.option("--robot", "robot_addr", default=None,
+              help="The robot whose fin is on the rig: address (e.g. 192.168.4.1) or "
+                   "host:port; it is driven through the pilot's link (protocol v2).")
 @click.option("--sim", is_flag=True, help="Simulated rig: fin and load cell (RDT on loopback).")
 @click.option("--fast", is_flag=True, help="With --sim: virtual time, in-process, no network.")
 @click.option("--coeffs", "coeffs_file", type=click.Path(exists=True, dir_okay=False),
@@ -150,8 +153,8 @@ def sim_loadcell(port, host, coeffs_file, seed, primitive, sensor, rate, duratio
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--resume", is_flag=True, help="Continue an interrupted session.")
 @_mount_options
-def record(primitive, trials, out, loadcell, sim, fast, coeffs_file, sensor, seed, resume,
-           fin_root, thrust_axis, lateral_axis, flip_thrust, flip_lateral) -> None:
+def record(primitive, trials, out, loadcell, robot_addr, sim, fast, coeffs_file, sensor, seed,
+           resume, fin_root, thrust_axis, lateral_axis, flip_thrust, flip_lateral) -> None:
     """Record a session: every trial of the primitive, load cell and shape, crash-safe."""
     from amoebot.sysid_rig.fit import rig_model
     from amoebot.sysid_rig.loadcell import NetFTLoadCell, open_loadcell
@@ -177,16 +180,17 @@ def record(primitive, trials, out, loadcell, sim, fast, coeffs_file, sensor, see
     check_feasible(prim, robot, rig_model(robot, geom))
     if trials is not None and trials < 1:
         raise click.BadParameter("--trials must be at least 1")
-    if sim and loadcell:
-        raise click.UsageError("--sim simulates the load cell too: drop --loadcell")
+    if sim and (loadcell or robot_addr):
+        raise click.UsageError("--sim simulates the fin and the load cell: drop --loadcell "
+                               "and --robot")
     if not sim:
-        if loadcell:
-            open_loadcell(loadcell).close()  # validate the URL before explaining the rest
-        raise AmoebotError(
-            "driving the real fin needs the robot link, which this build does not have yet: "
-            "record with --sim (simulated rig), or import the lab's recordings with "
-            "`amoebot rig import-mat`"
-        )
+        if not (loadcell and robot_addr):
+            raise click.UsageError("a session on the rig needs --loadcell URL and --robot "
+                                   "ADDRESS (or --sim for the simulated rig)")
+        _signal.signal(_signal.SIGTERM, _raise_interrupt)
+        _record_on_robot(out, prim, open_loadcell(loadcell), robot_addr, robot, geom, trials,
+                         resume)
+        return
     server = None
     if fast:
         clock = VirtualClock()
@@ -209,6 +213,36 @@ def record(primitive, trials, out, loadcell, sim, fast, coeffs_file, sensor, see
     finally:
         if server is not None:
             server.close()
+    done = sum(1 for e in meta["trials"] if e["status"] == "complete")
+    console.print(f"{out}: {done} complete trials")
+
+
+def _record_on_robot(out, prim, lc, robot_addr, robot, geom, trials, resume) -> None:
+    from amoebot.host.link import RobotLink, UdpTransport
+    from amoebot.shared import protocol as proto
+    from amoebot.sysid_rig.linkfin import LinkFin
+    from amoebot.sysid_rig.record import record_session
+    from amoebot.sysid_rig.simrig import WallClock
+
+    host, port = robot_addr, int(proto.spec()["transport"]["udp_port"])
+    if ":" in robot_addr:
+        host, p = robot_addr.rsplit(":", 1)
+        if not p.isdigit():
+            raise click.BadParameter(f"--robot {robot_addr!r}: the port must be a number")
+        port = int(p)
+    clock = WallClock()
+    fin = LinkFin(RobotLink(UdpTransport(host, port), clock.now), clock, robot,
+                  f"{host}:{port}")
+    try:
+        fin.check(prim)
+        fin.start()
+        fin.connect()
+        meta = record_session(out, prim, lc, fin, robot=robot, geometry=geom, clock=clock,
+                              trials_per_direction=trials, resume=resume, progress=True,
+                              source=f"amoebot rig record --robot {robot_addr}")
+    finally:
+        fin.close()
+        lc.close()
     done = sum(1 for e in meta["trials"] if e["status"] == "complete")
     console.print(f"{out}: {done} complete trials")
 
@@ -301,7 +335,8 @@ def _fit_options(model_name, free, fix, constraint, rows, cutoff, order, window,
         fixed=fixed, constraints=tuple(constraint), rows=_rows(rows), cutoff_hz=cutoff,
         order=order,
         window_s=_pair(window, "--window"), lag_s=lag, direction=direction,
-        bootstrap=bootstrap, use_commanded=shape == "commanded", mount=mount, seed=seed,
+        bootstrap=bootstrap, use_commanded={"auto": None, "commanded": True}.get(shape, False),
+        mount=mount, seed=seed,
     )
 
 
@@ -325,8 +360,10 @@ def _fit_flags(f):
                      help="Force clock minus shape clock, s (default: searched)."),
         click.option("--direction", type=click.Choice(["forward", "reverse"]), default=None),
         click.option("--bootstrap", type=int, default=200, show_default=True),
-        click.option("--shape", type=click.Choice(["measured", "commanded"]),
-                     default="measured", show_default=True),
+        click.option("--shape", type=click.Choice(["auto", "measured", "commanded"]),
+                     default="auto", show_default=True,
+                     help="Shape to fit against; auto: measured, unless the session was "
+                          "recorded through the robot link (10 Hz telemetry): commanded."),
         click.option("--mount", type=click.Choice(["model", "cutoff", "off"]),
                      default="model", show_default=True,
                      help="Mount resonance: model it, filter below it, or ignore it."),
@@ -357,7 +394,8 @@ def fit(session, out, plots, **kw) -> None:
     for t in s.incomplete:
         console.print(f"[yellow]skipping incomplete trial[/] {t.file.name}")
     with Progress(transient=True) as bar:
-        task = bar.add_task("regressor", total=2 * len(s.trials))
+        # the lag search computes the regressor of ten trials twice, then of all of them
+        task = bar.add_task("regressor", total=len(s.trials) + 2 * min(10, len(s.trials)))
         res = fit_session(s, robot, opts, progress=lambda: bar.advance(task))
     q = dict(res.quality)
     q["fit_model"] = opts.model
@@ -393,8 +431,22 @@ def _print_fit(res, out) -> None:
     for row in val["nrmse"]:
         console.print(f"held-out {row}: NRMSE {100 * val['nrmse'][row]:.2f} %, "
                       f"R² {val['r2'][row]:.4f}")
+    nu = res.quality["nuisance"]
+
+    def pm(name: str, scale: float, fmt: str) -> str:
+        e = nu.get(name, {})
+        sd = f" ± {scale * e['std']:{fmt}}" if "std" in e else ""
+        return f"{scale * e['value']:{fmt}}{sd}" if e else ""
+
+    if "lag_s" in nu:
+        console.print(f"clock lag {pm('lag_s', 1e3, '.3f')} ms (force after shape)")
     m = res.quality["mount"]["resonance"]
-    if m:
+    if m and res.quality["mount"]["handling"] == "model":
+        f0 = pm("f0_hz", 1.0, ".2f") or f"{m['f0_hz']:.2f}"
+        zeta = pm("zeta", 1.0, ".3f") or f"{m['zeta']:.3f}"
+        console.print(f"mount resonance {f0} Hz, damping {zeta}, gain {pm('gain', 1.0, '.3f')}"
+                      " (modelled; its uncertainty is in the intervals)")
+    elif m:
         console.print(f"mount resonance {m['f0_hz']:.2f} Hz, damping {m['zeta']:.3f} "
                       f"({res.quality['mount']['handling']})")
 

@@ -14,18 +14,19 @@ constraints, bootstrap over trials, leave-trials-out validation (NRMSE, R^2).
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import signal, stats
 
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.hydro import AmoebotModel
 from amoebot.shared.regressor import regressor
 from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
 from amoebot.sysid_rig.geometry import BODY_ROWS, CHANNELS, RigGeometry
-from amoebot.sysid_rig.mount import Mount, find_ring, still_segments
+from amoebot.sysid_rig.mount import find_ring, still_segments
+from amoebot.sysid_rig.nuisance import Nuisance, Sampling, refine
 from amoebot.sysid_rig.session import Session, Trial
 from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, gram_blocks, parse_constraint
 
@@ -44,10 +45,12 @@ class FitOptions:
     lag_s: float | None = None  # None: search; else force time = shape time + lag
     max_lag_s: float = 0.1
     fit_rate_hz: float | None = None  # None: min(fs, 10 x cutoff)
-    use_commanded: bool = False
+    use_commanded: bool | None = None  # None: as the session's driver says (else measured)
     direction: str | None = None  # only trials of this direction
     mount: str = "model"  # model: fit the mount resonance; cutoff: cut below it; off
     bootstrap: int = 200
+    bootstrap_nuisance: bool = True  # replicates re-estimate the lag and ring (else held)
+    detrend: bool = True  # each trial's own force offset and slope (drift) projected out
     folds: int = 5
     seed: int = 0
 
@@ -227,6 +230,9 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                        f"{opts.bootstrap})")
     if opts.mount not in ("model", "cutoff", "off"):
         raise FitError(f"mount handling must be model, cutoff or off, got {opts.mount!r}")
+    if opts.use_commanded is None:
+        driver = (session.meta.get("calibration") or {}).get("driver") or {}
+        opts = replace(opts, use_commanded=driver.get("fit_shape") == "commanded")
     prob = _problem(opts)
     trials = [t for t in session.trials if opts.direction in (None, t.direction)]
     if not trials:
@@ -290,21 +296,10 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
 
     obs = [p.obs_raw[:, rows] for p in prepared]
 
-    def build(f_c: float, Rs: list[np.ndarray], obs_: list[np.ndarray]):
-        # The SAME zero-phase filter on both sides of O = R rho, at the sensor's rate, then
-        # every step-th row: unbiased however low the cut-off, although the model is
-        # nonlinear in the shape (and its regressor has broadband content where tape
-        # elements pass from straight to arc, which a filter on the forces alone would alias
-        # into the fit).
-        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in Rs]
-        Of = [lowpass(o, f_c, fs, opts.order)[idx][win] for o in obs_]
-        return Rf, [(R.reshape(-1, 6), O.reshape(-1)) for R, O in zip(Rf, Of, strict=True)]
-
-    def solve(blocks):
+    def residual(blocks: list[tuple[np.ndarray, np.ndarray]]) -> float:
         H, g, c, scale = gram_blocks(blocks, prob)
-        rho = prob.solve_gram(H.sum(0), g.sum(0), scale)
-        x = rho[prob.idx]
-        return rho, float(c.sum() - 2 * g.sum(0) @ x + x @ H.sum(0) @ x), (H, g, c, scale)
+        x = prob.solve_gram(H.sum(0), g.sum(0), scale)[prob.idx]
+        return float(c.sum() - 2 * g.sum(0) @ x + x @ H.sum(0) @ x)
 
     def search_lag(f_c: float, Rs: list[np.ndarray], obs_: list[np.ndarray]) -> float:
         """Force-vs-shape clock offset (s) minimising the residual (cheap approximation:
@@ -315,7 +310,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         def cost(shift: float) -> float:
             blocks = [(R.reshape(-1, 6), shifted(o, idx[win], shift).reshape(-1))
                       for R, o in zip(Rf, Ofull, strict=True)]
-            return solve(blocks)[1]
+            return residual(blocks)
 
         q = max(1, int(round(0.005 * fs)))
         lim = max_lag - 1
@@ -332,126 +327,85 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                 shift += float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
         return shift / fs
 
-    def mount_model(ring: Mount, R_base: list[np.ndarray], obs_: list[np.ndarray]
-                    ) -> tuple[Mount, list[np.ndarray]]:
-        # O = (R + g (R_G - R)) rho: linear in rho for a given g, and the filters are linear
-        # too, so filter R and R_G once and search g in [0, 1]
-        unit = Mount(ring.f0_hz, ring.zeta, 1.0, ring.fit_r2)
-        R_G = [unit.filter(R, fs) for R in R_base]
-        Rf0, blocks0 = build(f_c, R_base, obs_)
-        RfG, _ = build(f_c, R_G, obs_)
-        Ofl = [b[1] for b in blocks0]
-
-        # Gram pieces once: (A0 + g A1)^T (A0 + g A1) = M0 + g M1 + g^2 M2 (six columns)
-        A0s = [R.reshape(-1, 6) for R in Rf0]
-        A1s = [RG.reshape(-1, 6) - A0 for RG, A0 in zip(RfG, A0s, strict=True)]
-        M0 = sum(A.T @ A for A in A0s)
-        M1 = sum(A.T @ B + B.T @ A for A, B in zip(A0s, A1s, strict=True))
-        M2 = sum(B.T @ B for B in A1s)
-        b0 = sum(A.T @ O for A, O in zip(A0s, Ofl, strict=True))
-        b1 = sum(B.T @ O for B, O in zip(A1s, Ofl, strict=True))
-        cc = sum(float(O @ O) for O in Ofl)
-        fi, xi = prob.idx, prob.fixed_idx
-        rf = prob.fixed[xi]
-
-        def cost_g(gain: float) -> float:
-            G = M0 + gain * M1 + gain**2 * M2
-            b = b0 + gain * b1
-            H = G[np.ix_(fi, fi)]
-            gv = b[fi] - G[np.ix_(fi, xi)] @ rf
-            c = cc - 2 * b[xi] @ rf + rf @ G[np.ix_(xi, xi)] @ rf
-            scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
-            x = prob.solve_gram(H, gv, scale)[fi]
-            return float(c - 2 * gv @ x + x @ H @ x)
-
-        g_opt = optimize.minimize_scalar(cost_g, bounds=(0.0, 1.0), method="bounded",
-                                         options={"xatol": 1e-4}).x
-        m = Mount(ring.f0_hz, ring.zeta, float(g_opt), ring.fit_r2)
-        return m, [R + m.gain * (RG - R) for R, RG in zip(R_base, R_G, strict=True)]
-
     f_c = f_c0
-    mount = ring = None
+    ring = None
     if opts.mount in ("model", "cutoff"):
         # the cantilever ring of the mount, seen while the fin is still after its motion
         ring = find_ring(still_segments([p.rd for p in prepared], obs, fs), fs)
         if ring is not None and opts.mount == "cutoff" and opts.cutoff_hz is None:
-            mount = ring
             f_c = min(f_c, 0.5 * ring.f0_hz)
-    # Clock alignment on every trial (the lag is one number, but m_x is sensitive to a
-    # tenth of a millisecond of it), then the regressor again at that lag.
-    # Clock alignment (m_x is sensitive to a tenth of a millisecond), then
-    # the regressor again with the shape interpolated at that lag: the shape, not the
-    # force, is what gets moved in time (shifting even the low-passed force by
-    # interpolation left a 2 % bias in rho_m_x in the noiseless test).
-    lag = opts.lag_s or 0.0
+    def smooth(x: np.ndarray) -> np.ndarray:
+        # The SAME zero-phase filter on both sides of O = R rho, at the sensor's rate, then
+        # every step-th row: unbiased however low the cut-off, although the model is
+        # nonlinear in the shape (and its regressor has broadband content where tape
+        # elements pass from straight to arc, which a filter on the forces alone would alias
+        # into the fit).
+        return lowpass(x, f_c, fs, opts.order)
+
+    sm = Sampling(smooth, idx[win], fs, opts.detrend)
+    theta = Nuisance(opts.lag_s or 0.0, ring if opts.mount == "model" else None,
+                     fit_lag=opts.lag_s is None)
     if opts.lag_s is None:
-        # ten trials (directions alternate, so both are in) pin the lag as well as forty
+        # Clock alignment (rho_m_x is sensitive to a tenth of a millisecond of it) on ten
+        # trials (directions alternate, so both are in): a cheap search, then the regressor
+        # at the searched lag and Gauss-Newton with the ring, so that the regressor of all
+        # trials is computed once, within a few hundredths of a millisecond of the answer.
         sub = list(range(min(len(trials), 10)))
-        R0 = regress([prepared[i] for i in sub])
         o0 = [obs[i] for i in sub]
+        lag0 = search_lag(f_c, regress([prepared[i] for i in sub]), o0)
         lap("regressor")
-        lag = search_lag(f_c, R0, o0)
-        if ring is not None and opts.mount == "model":
-            # once more with the mount's ring in the model (the ring shifts the phase)
-            _, R0h = mount_model(ring, R0, o0)
-            lag = search_lag(f_c, R0h, o0)
+        R0 = regress([cropped(prepare_trial(trials[i], geom, opts, full_grid, fs, f_sh, lag0))
+                      for i in sub])
+        theta = refine(replace(theta, lag_s=lag0), R0, o0, sm, lag0, prob).theta
         del R0
         lap("align")
-    if lag != 0.0:
-        prepared = [cropped(prepare_trial(t, geom, opts, full_grid, fs, f_sh, lag))
+    if theta.lag_s != 0.0:
+        prepared = [cropped(prepare_trial(t, geom, opts, full_grid, fs, f_sh, theta.lag_s))
                     for t in trials]
         lap("preprocess")
     R_raw = regress(prepared)
     lap("regressor")
-    if ring is not None and opts.mount == "model":
-        # refine (f0, zeta) against the fit residual on a few trials (the still-phase ring
-        # alone gives them to a few %), then g and the coefficients on all trials
-        sub = list(range(min(len(trials), 2)))  # one trial of each direction
-        Rs, Os = [R_raw[i] for i in sub], [obs[i] for i in sub]
-
-        Rf_s, bl_s = build(f_c, Rs, Os)
-        A0 = np.concatenate([R.reshape(-1, 6)[:, prob.idx] for R in Rf_s])
-        y_s = np.concatenate([b[1] for b in bl_s])
-
-        def cost_ring(p: np.ndarray) -> float:
-            # O = R rho + (R_G - R) (g rho): linear in (rho, g rho), so one unconstrained
-            # least squares per candidate ring is enough to rank candidates
-            unit = Mount(float(p[0]), float(abs(p[1])), 1.0, ring.fit_r2)
-            RGf, _ = build(f_c, [unit.filter(R, fs) for R in Rs], Os)
-            A1 = np.concatenate([R.reshape(-1, 6)[:, prob.idx] for R in RGf]) - A0
-            A = np.hstack([A0, A1])
-            A = A / np.linalg.norm(A, axis=0).clip(1e-300)
-            # normal equations (8 x 8, unit columns, a whisker of ridge): the residual only
-            G = A.T @ A
-            b = A.T @ y_s
-            sol = np.linalg.solve(G + 1e-10 * np.eye(len(G)), b)
-            return float(y_s @ y_s - b @ sol)
-
-        f0, z0 = ring.f0_hz, ring.zeta
-        p = optimize.minimize(cost_ring, [f0, z0], method="Nelder-Mead", options={
-            "initial_simplex": [[f0, z0], [1.03 * f0, z0], [f0, 1.3 * z0]],
-            "xatol": 2e-3, "fatol": 1e-12, "maxiter": 25}).x
-        ring = Mount(float(p[0]), float(abs(p[1])), 0.0, ring.fit_r2)
-        mount, R_raw = mount_model(ring, R_raw, obs)
-    lag_used = lag
-    Rf, blocks = build(f_c, R_raw, obs)
-    rho, _, (H, g, _c, scale) = solve(blocks)
-    shift = lag_used * fs
+    lin = refine(theta, R_raw, obs, sm, theta.lag_s, prob)
+    del R_raw
+    theta, rho = lin.theta, lin.rho
+    mount = theta.ring if theta.ring is not None else ring
     lap("solve")
 
-    # bootstrap over trials (resample whole trials: their noise and ringing are correlated)
+    # Bootstrap over trials (whole trials: their noise and ringing are correlated), each
+    # replicate re-estimating the lag and the ring to first order (nuisance.py).
+    p_extra = len(lin.names) if opts.bootstrap_nuisance else 0
+    plain = list(zip(lin.A, lin.O, strict=True))
+    H, g, _c, scale = gram_blocks(lin.blocks() if p_extra else plain, prob)
     rng = np.random.default_rng(opts.seed)
-    K = len(blocks)
+    K = len(lin.A)
     boot = np.empty((opts.bootstrap, 6))
+    boot_theta = np.empty((opts.bootstrap, p_extra))
     for b in range(opts.bootstrap):
         w = np.bincount(rng.integers(0, K, K), minlength=K).astype(float)
-        boot[b] = prob.solve_gram(np.tensordot(w, H, 1), w @ g, scale)
+        boot[b], boot_theta[b] = prob.solve_augmented(np.tensordot(w, H, 1), w @ g, scale,
+                                                      p_extra)
+    # Few trials make a bootstrap over them too narrow (its spread is the plug-in variance,
+    # low by (K-1)/K, and the normal quantile ignores that it is estimated from K trials):
+    # the intervals spread the replicates about the estimate by sqrt(K/(K-1)) t_{K-1}/z,
+    # 1.10 at K = 20 (benchmarks/rig_coverage.py). `boot` keeps the replicates themselves.
+    widen = 1.0
+    if K > 2:
+        widen = float(np.sqrt(K / (K - 1)) * stats.t.ppf(0.975, K - 1) / stats.norm.ppf(0.975))
+    spread = np.maximum(rho + widen * (boot - rho), 0.0)
     std = np.full(6, np.nan)
     ci = np.full((6, 2), np.nan)
     if opts.bootstrap > 1:
-        std[prob.idx] = boot[:, prob.idx].std(axis=0, ddof=1)
-        ci[prob.idx] = np.percentile(boot[:, prob.idx], [2.5, 97.5], axis=0).T
+        std[prob.idx] = spread[:, prob.idx].std(axis=0, ddof=1)
+        ci[prob.idx] = np.percentile(spread[:, prob.idx], [2.5, 97.5], axis=0).T
     ci[prob.fixed_idx] = prob.fixed[prob.fixed_idx, None]
+    nuisance: dict[str, Any] = {}
+    for j, name in enumerate(lin.names):
+        v = float(theta.values()[name])
+        nuisance[name] = {"value": v}
+        if opts.bootstrap > 1 and p_extra:
+            d = widen * boot_theta[:, j]
+            nuisance[name]["std"] = float(d.std(ddof=1))
+            nuisance[name]["ci95"] = [v + float(x) for x in np.percentile(d, [2.5, 97.5])]
     lap("bootstrap")
 
     # leave-trials-out validation: every trial predicted by a fit that never saw it
@@ -462,9 +416,9 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         train = fold_of != f
         if not train.any() or train.all():
             continue
-        rho_f = prob.solve_gram(H[train].sum(0), g[train].sum(0), scale)
+        rho_f, d_f = prob.solve_augmented(H[train].sum(0), g[train].sum(0), scale, p_extra)
         for k in np.flatnonzero(~train):
-            pred[k] = (blocks[k][0] @ rho_f).reshape(-1, nr)
+            pred[k] = (lin.A[k] @ rho_f + lin.J[k][:, :p_extra] @ d_f).reshape(-1, nr)
     quality: dict[str, Any] = {
         "trials": K,
         "samples_per_trial": int(win.sum()),
@@ -482,36 +436,41 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         },
         "mount": {"handling": opts.mount,
                   "resonance": mount.as_dict() if mount is not None else None},
-        "lag_s": shift / fs,
-        "lag": "searched (force clock relative to shape clock)" if opts.lag_s is None
+        "lag_s": theta.lag_s,
+        "lag": "estimated (force clock relative to shape clock)" if opts.lag_s is None
                else "given",
+        "nuisance": nuisance,
+        "gauss_newton_iterations": lin.iterations,
         "window_s": [float(grid[idx][win][0]), float(grid[idx][win][-1])],
         "rows": list(opts.rows),
         "free": list(prob.free),
         "constraints": list(opts.constraints),
         "shape_source": "commanded" if opts.use_commanded else "measured",
         "bootstrap": opts.bootstrap,
+        "bootstrap_method": ("over trials, the lag and ring re-estimated in each replicate"
+                             if p_extra else "over trials") +
+                            f"; spread widened by {widen:.3f} for {K} trials",
         "validation": {"method": f"leave-trials-out, {folds} folds", "nrmse": {}, "r2": {}},
         "in_sample": {"nrmse": {}, "r2": {}},
         "nrmse_definition": "RMS error / range of the measured channel",
     }
-    obs = np.concatenate([b[1].reshape(-1, nr) for b in blocks])
-    fit_in = np.concatenate([(b[0] @ rho).reshape(-1, nr) for b in blocks])
+    obs = np.concatenate([O.reshape(-1, nr) for O in lin.O])
+    fit_in = np.concatenate([(A @ rho).reshape(-1, nr) for A in lin.A])
     have = [k for k in range(K) if pred[k] is not None]
     for j, name in enumerate(opts.rows):
         n_, r_ = _nrmse_r2(obs[:, j], fit_in[:, j])
         quality["in_sample"]["nrmse"][name], quality["in_sample"]["r2"][name] = n_, r_
         if have:
-            yv = np.concatenate([blocks[k][1].reshape(-1, nr)[:, j] for k in have])
+            yv = np.concatenate([lin.O[k].reshape(-1, nr)[:, j] for k in have])
             pv = np.concatenate([pred[k][:, j] for k in have])
             n_, r_ = _nrmse_r2(yv, pv)
             quality["validation"]["nrmse"][name], quality["validation"]["r2"][name] = n_, r_
-    A = np.concatenate([b[0] for b in blocks])[:, prob.idx]
+    A = np.concatenate(lin.A)[:, prob.idx]
     sv = np.linalg.svd(A / np.linalg.norm(A, axis=0).clip(1e-300), compute_uv=False)
     quality["condition_number"] = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     lap("validate")
     return FitResult(
         coeffs=Coefficients.from_array(rho), free=prob.free, std=std, ci95=ci, boot=boot,
-        quality=quality, prepared=prepared, R=Rf,
-        O=[b[1].reshape(-1, nr) for b in blocks], t_fit=grid[idx][win], options=opts,
+        quality=quality, prepared=prepared, R=[A.reshape(-1, nr, 6) for A in lin.A],
+        O=[O.reshape(-1, nr) for O in lin.O], t_fit=grid[idx][win], options=opts,
     )

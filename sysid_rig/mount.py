@@ -8,11 +8,10 @@ the weak coefficient (rho_m_x) however the data are filtered. So:
 
 1. after the motion ends the fin is still (F = 0) and what the sensor shows is the free
    ring: a damped sinusoid, fitted jointly over all trials (variable projection: w_d and
-   sigma nonlinear, amplitudes linear) -> f0, zeta;
-2. with a first estimate rho, the ring the motion should excite, y = (G - 1)(R rho), is
-   regressed on the still-phase readings -> g;
-3. the regressor columns go through the same H (a causal filter, like the mount), and the
-   coefficients are fitted again. Units: Hz, 1, 1.
+   sigma nonlinear, amplitudes linear) -> f0, zeta, the starting point of
+2. the fit, which passes the regressor columns through the same H (a causal filter, like
+   the mount) and estimates g, f0 and zeta with the coefficients (nuisance.py).
+   Units: Hz, 1, 1.
 """
 
 from __future__ import annotations
@@ -122,17 +121,3 @@ def find_ring(segments: list[tuple[int, int, np.ndarray]], fs: float,
     w0 = float(np.hypot(wd, sig))
     return Mount(w0 / (2 * np.pi), float(sig / w0), 0.0, r2)
 
-
-def fit_gain(mount: Mount, segments: list[tuple[int, int, np.ndarray]],
-             F_model: list[np.ndarray], fs: float) -> Mount:
-    """g from the still-phase readings against the ring the modelled force would excite."""
-    unit = Mount(mount.f0_hz, mount.zeta, 1.0, mount.fit_r2)
-    num = den = 0.0
-    for j, k0, seg in segments:
-        F = F_model[j]
-        y = (unit.filter(F, fs) - F)[k0 : k0 + len(seg)]
-        y = y - y.mean(axis=0)
-        num += float(np.sum(y * seg))
-        den += float(np.sum(y * y))
-    g = num / den if den > 0 else 0.0
-    return Mount(mount.f0_hz, mount.zeta, float(np.clip(g, 0.0, 1.0)), mount.fit_r2)

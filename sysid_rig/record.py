@@ -21,6 +21,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from amoebot.shared.errors import AmoebotError
 from amoebot.shared.robot import Coefficients, Robot
 from amoebot.sysid_rig.geometry import RigGeometry
+from amoebot.sysid_rig.linkfin import FinLinkError
 from amoebot.sysid_rig.loadcell import LoadCell, LoadCellError
 from amoebot.sysid_rig.primitives import Primitive
 from amoebot.sysid_rig.session import (
@@ -107,6 +108,8 @@ def record_session(
                 "driver": driver.describe(),
             },
         )
+    if hasattr(driver, "check"):
+        driver.check(prim)  # can this fin play the primitive? (before anything is written)
     meta["schedule"] = schedule
     write_session_meta(out, meta)
     done = {e["index"] for e in meta["trials"] if e.get("status") == "complete"}
@@ -186,7 +189,7 @@ def _record_trial(
             bar.update(task, completed=min(float(t[-1]), prim.trial_s))
             if t[-1] >= prim.trial_s:
                 break
-    except LoadCellError as exc:
+    except (LoadCellError, FinLinkError) as exc:
         reason = str(exc)
     except KeyboardInterrupt:
         reason = "interrupted by the user"

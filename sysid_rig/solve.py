@@ -117,32 +117,40 @@ class Problem:
 
     def solve_gram(self, H: np.ndarray, g: np.ndarray, scale: np.ndarray) -> np.ndarray:
         """Solve with H = A^T A, g = A^T O of the free, unscaled columns; -> rho (6,)."""
+        return self.solve_augmented(H, g, scale, 0)[0]
+
+    def solve_augmented(self, H: np.ndarray, g: np.ndarray, scale: np.ndarray,
+                        n_extra: int) -> tuple[np.ndarray, np.ndarray]:
+        """As solve_gram, with ``n_extra`` unbounded, unconstrained variables after the free
+        coefficients (a linearised nuisance step); -> (rho (6,), extra (n_extra,))."""
         Hs = H / np.outer(scale, scale)
         gs = g / scale
         n = len(gs)
+        nf = n - n_extra
         ridge = 1e-12 * max(np.trace(Hs), 1e-30) / n
         L = np.linalg.cholesky(Hs + ridge * np.eye(n))
         A = L.T
         y = np.linalg.solve(L, gs)
-        cons = self._reduced_constraints(scale)
-        if not cons:
-            x = lsq_linear(A, y, bounds=(0.0, np.inf), method="bvls").x
-        else:
-            x0 = np.clip(lsq_linear(A, y, bounds=(0.0, np.inf), method="bvls").x, 0, None)
+        lower = np.r_[np.zeros(nf), np.full(n_extra, -np.inf)]
+        x = lsq_linear(A, y, bounds=(lower, np.inf), method="bvls").x
+        cons = self._reduced_constraints(scale[:nf])
+        if cons:
+            pad = np.zeros(n_extra)
             res = minimize(
                 lambda x: 0.5 * np.sum((A @ x - y) ** 2),
-                x0,
+                np.maximum(x, lower),
                 jac=lambda x: A.T @ (A @ x - y),
-                bounds=[(0.0, None)] * n,
-                constraints=[{"type": "ineq", "fun": (lambda x, c=c: c[1] - c[0] @ x),
-                              "jac": (lambda x, c=c: -c[0])} for c in cons],
+                bounds=[(0.0, None)] * nf + [(None, None)] * n_extra,
+                constraints=[{"type": "ineq", "fun": (lambda x, c=c: c[1] - c[0] @ x[:nf]),
+                              "jac": (lambda x, c=c: -np.r_[c[0], pad])} for c in cons],
                 method="SLSQP",
                 options={"ftol": 1e-14, "maxiter": 500},
             )
             x = res.x
+        x = x / scale
         rho = self.fixed.copy()
-        rho[self.idx] = np.maximum(x, 0.0) / scale
-        return rho
+        rho[self.idx] = np.maximum(x[:nf], 0.0)
+        return rho, x[nf:]
 
     def _reduced_constraints(self, scale: np.ndarray) -> list[tuple[np.ndarray, float]]:
         out = []
@@ -160,12 +168,18 @@ class Problem:
 
 
 def gram_blocks(
-    blocks: list[tuple[np.ndarray, np.ndarray]], prob: Problem
+    blocks: list[tuple[np.ndarray, ...]], prob: Problem
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per-block (H_k, g_k, c_k = |O_k|^2) of the reduced problem and the column scale."""
+    """Per-block (H_k, g_k, c_k = |O_k|^2) of the reduced problem and the column scale.
+
+    A block is (R, O) or (R, O, J): J holds extra columns (a nuisance linearisation) that
+    follow the free coefficients' in H and g.
+    """
     Hs, gs, cs = [], [], []
-    for R, O in blocks:
+    for R, O, *J in blocks:
         A, y = prob.reduce(R, O)
+        if J:
+            A = np.hstack([A, J[0]])
         Hs.append(A.T @ A)
         gs.append(A.T @ y)
         cs.append(y @ y)

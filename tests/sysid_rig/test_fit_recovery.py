@@ -45,38 +45,61 @@ def test_noiseless_recovery_within_2_percent(robot, sessions, which, other_coeff
     assert abs(res.quality["lag_s"] - 0.0005) < 2e-4  # the simulated 0.5 ms receive latency
 
 
-@pytest.mark.parametrize("which", ["thesis", "other"])
-def test_noisy_recovery_within_10_percent(robot, sessions, which, other_coeffs):
-    """rho_m_x is the one coefficient the thesis' sweep barely excites (its force is ~1 % of
-    the thrust, see `rig plan`): with noise AND the mount's ring it comes back within 20 %.
-    Everything else within 10 % (in practice < 1 %)."""
-    true = robot.coeffs() if which == "thesis" else other_coeffs
-    res = fit_session(read_session(sessions(f"{which}_noisy")), robot, FitOptions())
-    errs = _check(res, true, 0.20)
-    assert all(e <= 0.10 for n, e in errs.items() if n != "rho_m_x"), errs
-    q = res.quality
-    # the 0.5 ms receive latency is found (the measured shape already lags the command),
-    # and the mount's ring (15 Hz, zeta 0.05, a fifth of the force) is identified
-    assert abs(q["lag_s"] - 0.0005) < 5e-4
-    ring = q["mount"]["resonance"]
-    assert ring["f0_hz"] == pytest.approx(15.0, rel=0.03)
-    assert ring["zeta"] == pytest.approx(0.05, rel=0.3)
-    assert ring["gain"] == pytest.approx(0.2, rel=0.3)
-    assert q["validation"]["r2"]["thrust"] > 0.98
-
-
-def test_bootstrap_interval_covers_the_truth(robot, sessions):
-    """The bootstrap resamples trials, so it covers errors that differ from trial to trial
-    (sensor noise, drift, tare); a mount ring common to every trial is a bias it cannot see
-    (the ring is modelled instead, above)."""
-    res = fit_session(read_session(sessions("thesis_noise_only")), robot, FitOptions())
-    tru = robot.coeffs().as_array()
-    _check(res, robot.coeffs(), 0.10)
+def _covers(res, true):
+    tru = true.as_array()
     for n in res.free:
         i = COEFF_NAMES.index(n)
         lo, hi = res.ci95[i]
         assert lo <= tru[i] <= hi or (tru[i] == 0 and lo == 0), (n, lo, hi, tru[i])
         assert hi > lo or tru[i] == 0
+
+
+@pytest.mark.parametrize("which", ["thesis", "other"])
+def test_noisy_recovery_within_10_percent_and_covered(robot, sessions, which, other_coeffs):
+    """Noise, bias, drift, the servo's lag and the mount's ring (15 Hz, zeta 0.05, a fifth of
+    the force): every coefficient within 10 % (rho_m_x, which the sweep barely excites, is
+    the one near it; the others are within 0.3 %), and the bootstrap interval covers the
+    truth because each replicate re-estimates the lag and the ring with the coefficients."""
+    true = robot.coeffs() if which == "thesis" else other_coeffs
+    res = fit_session(read_session(sessions(f"{which}_noisy")), robot, FitOptions())
+    errs = _check(res, true, 0.10)
+    assert all(e <= 0.01 for n, e in errs.items() if n != "rho_m_x"), errs
+    _covers(res, true)
+    q = res.quality
+    # the 0.5 ms receive latency (the measured shape already lags the command) and the ring
+    assert abs(q["lag_s"] - 0.0005) < 1.5e-4
+    ring = q["mount"]["resonance"]
+    assert ring["f0_hz"] == pytest.approx(15.0, rel=0.005)
+    assert ring["zeta"] == pytest.approx(0.05, rel=0.1)
+    assert ring["gain"] == pytest.approx(0.2, rel=0.1)
+    lag = q["nuisance"]["lag_s"]
+    assert lag["ci95"][0] < lag["value"] < lag["ci95"][1] and 0 < lag["std"] < 2e-4
+    assert q["validation"]["r2"]["thrust"] > 0.98
+
+
+def test_bootstrap_interval_covers_the_truth_without_ring(robot, sessions):
+    """Noise, drift and tare only: the ring search finds nothing and the interval still
+    covers."""
+    res = fit_session(read_session(sessions("thesis_noise_only")), robot, FitOptions())
+    _check(res, robot.coeffs(), 0.10)
+    _covers(res, robot.coeffs())
+
+
+def test_fixed_nuisance_interval_is_too_narrow(robot, sessions):
+    """Why the replicates re-estimate the lag and ring: holding them at the estimate (the
+    bootstrap of rho alone) gives a narrower interval for rho_m_y than the one that
+    carries their uncertainty (benchmarks/rig_coverage.py measures what that does to the
+    coverage)."""
+    s = read_session(sessions("thesis_noisy"))
+    full = fit_session(s, robot, FitOptions(bootstrap=200))
+    held = fit_session(s, robot, FitOptions(bootstrap=200, bootstrap_nuisance=False))
+    assert held.coeffs.as_array() == pytest.approx(full.coeffs.as_array(), rel=1e-12)
+    i = COEFF_NAMES.index("rho_m_y")
+    # same replicates (same seed): without the nuisance columns the ratio would be exactly 1;
+    # 1.11 in this session, 1.23 on average over 48 (benchmarks/rig_coverage.py)
+    assert full.std[i] > 1.05 * held.std[i], (full.std[i], held.std[i])
+    assert "std" in full.quality["nuisance"]["f0_hz"]
+    assert "std" not in held.quality["nuisance"]["f0_hz"]
 
 
 def test_commanded_shape_finds_the_servo_lag(robot, sessions):

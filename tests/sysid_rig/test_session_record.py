@@ -191,10 +191,14 @@ def test_kill_mid_trial_then_resume(tmp_path, short_file):
     assert (1, "complete") in status
 
 
-def test_record_refuses_real_fin_and_existing_session(tmp_path, short_file, small_session):
+def test_record_needs_both_robot_and_loadcell_and_refuses_existing_session(
+        tmp_path, short_file, small_session):
     r = CliRunner().invoke(cli, ["rig", "record", "--primitive", str(short_file), "--out",
                                  str(tmp_path / "x"), "--loadcell", "netft://127.0.0.1"])
-    assert r.exit_code == 1 and "robot link" in r.output
+    assert r.exit_code == 2 and "--robot ADDRESS" in r.output
+    r = CliRunner().invoke(cli, ["rig", "record", "--primitive", str(short_file), "--out",
+                                 str(tmp_path / "x"), "--sim", "--robot", "127.0.0.1"])
+    assert r.exit_code == 2 and "drop --loadcell and --robot" in r.output
     r = CliRunner().invoke(cli, ["rig", "record", "--sim", "--fast", "--primitive",
                                  str(short_file), "--out", str(small_session)])
     assert r.exit_code == 1 and "--resume" in r.output

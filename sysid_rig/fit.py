@@ -5,10 +5,13 @@ Pipeline, per trial: sort by the sensor's sequence, put forces on the sensor clo
 one uniform grid, subtract the recorded tare, map sensor axes to (thrust, lateral, torque)
 with the session's rig geometry, zero-phase Butterworth low-pass of forces and shape, shape
 derivatives by central differences of the filtered shape, low-passed again (as the thesis
-did), window, decimate to a rate a few times the cut-off. Then: regressor rows of the kept
-channels (4.41), stacked over time and trials (4.42–4.43), clock alignment by the lag that
-minimises the residual, bounded least squares with rho >= 0 and optional linear
-constraints, bootstrap over trials, leave-trials-out validation (NRMSE, R^2).
+did), window, decimate to a rate a few times the cut-off, and project out each trial's own
+force offset and slope (the gauge's drift since its tare). Then: regressor rows of the kept
+channels (4.41), stacked over time and trials (4.42–4.43); a coarse search for the clock lag;
+the lag and the mount's ring estimated with the coefficients by Gauss-Newton (nuisance.py),
+with bounded least squares (rho >= 0, optional linear constraints) at each step; a bootstrap
+over trials whose replicates re-estimate the lag and the ring; leave-trials-out validation
+(NRMSE, R^2).
 """
 
 from __future__ import annotations
@@ -334,6 +337,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         ring = find_ring(still_segments([p.rd for p in prepared], obs, fs), fs)
         if ring is not None and opts.mount == "cutoff" and opts.cutoff_hz is None:
             f_c = min(f_c, 0.5 * ring.f0_hz)
+
     def smooth(x: np.ndarray) -> np.ndarray:
         # The SAME zero-phase filter on both sides of O = R rho, at the sensor's rate, then
         # every step-th row: unbiased however low the cut-off, although the model is
@@ -352,8 +356,9 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         # trials is computed once, within a few hundredths of a millisecond of the answer.
         sub = list(range(min(len(trials), 10)))
         o0 = [obs[i] for i in sub]
-        lag0 = search_lag(f_c, regress([prepared[i] for i in sub]), o0)
+        R0 = regress([prepared[i] for i in sub])
         lap("regressor")
+        lag0 = search_lag(f_c, R0, o0)
         R0 = regress([cropped(prepare_trial(trials[i], geom, opts, full_grid, fs, f_sh, lag0))
                       for i in sub])
         theta = refine(replace(theta, lag_s=lag0), R0, o0, sm, lag0, prob).theta

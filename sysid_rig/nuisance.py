@@ -5,7 +5,8 @@ ring (f0, zeta, gain; mount.py). The fit's model of the kept rows is
 
     O = P(H_theta(R(shape(t - lag)))) rho + noise
 
-with P the fit's zero-phase low-pass, then decimation and window, and H the mount. It is
+with P the fit's zero-phase low-pass, then decimation, window and each trial's detrend (all
+linear, see Sampling), and H the mount. It is
 linear in rho and smooth in theta, so Gauss-Newton on (rho, theta) converges in a few
 steps. At (rho_i, theta_i) the model is A rho + J dtheta, A = P(H R), and
 

@@ -87,6 +87,7 @@ class LinkFin:
         self._robot_cmd: list[tuple[float, float, float]] = []  # what the robot commands
         self._last_tel_robot_t = -math.inf
         self._thread: threading.Thread | None = None
+        self._failed: Exception | None = None  # what stopped the service thread
         self._stop = threading.Event()
         self.windows = 0
         self.fixture_D: float | None = None  # m: the base length is the fixture's
@@ -140,7 +141,11 @@ class LinkFin:
         """Service on a thread every 10 ms (real clock)."""
         def run() -> None:
             while not self._stop.wait(POINT_DT):
-                self.service(self.clock.now())
+                try:
+                    self.service(self.clock.now())
+                except Exception as exc:  # reported to the recorder by _check_alive
+                    self._failed = exc
+                    return
 
         self._thread = threading.Thread(target=run, name="rig-link", daemon=True)
         self._thread.start()
@@ -253,6 +258,9 @@ class LinkFin:
             return np.array(self._robot_cmd).reshape(-1, 3)
 
     def _check_alive(self) -> None:
+        if self._failed is not None:
+            raise FinLinkError(f"robot {self.address}: the link's thread stopped: "
+                               f"{self._failed}")
         now = self.clock.now()
         with self.lock:
             age = self.link.stats.telemetry_age(now)

@@ -4,7 +4,8 @@ Simulates N independent sessions of the thesis' sweep on the simulated rig (real
 sensor: noise, bias, drift, servo lag, the mount's 15 Hz ring), fits each twice — with the
 bootstrap replicates re-estimating the lag and the ring (the default) and with them held at
 the estimate — and prints, per coefficient, the mean and worst relative error and the
-fraction of intervals that contain the true value. A 95 % interval should cover about 95 %
+fraction of intervals that contain the true value: the reported interval, and its two parts
+(bootstrap percentile, jackknife t). A 95 % interval should cover about 95 %
 of the time. Run: python3 benchmarks/rig_coverage.py [--sessions 24] [--trials 10] [--jobs 2]
 """
 
@@ -42,6 +43,11 @@ def one(args: tuple[int, int, str]) -> dict[str, np.ndarray]:
             res = fit_session(s, robot, FitOptions(mount=mount, bootstrap_nuisance=not held,
                                                    seed=seed))
             out[name] = (res.coeffs.as_array(), res.ci95.copy())
+            if not held:
+                for kind, label in (("bootstrap", "bootstrap only"),
+                                    ("jackknife_t", "jackknife t only")):
+                    iv = res.quality["intervals"][kind]
+                    out[label] = (res.coeffs.as_array(), np.array([iv[n] for n in COEFF_NAMES]))
     return out
 
 
@@ -58,8 +64,11 @@ def main() -> None:
         runs = list(pool.map(one, [(1000 + k, a.trials, a.mount) for k in range(a.sessions)]))
     print(f"{a.sessions} sessions x {2 * a.trials} trials, mount={a.mount}, "
           f"{time.perf_counter() - t0:.0f} s")
-    for name in ("re-estimated", "held"):
-        print(f"bootstrap with the lag and ring {name}:")
+    for name, title in (("re-estimated", "reported interval (lag and ring re-estimated)"),
+                        ("bootstrap only", "its bootstrap part"),
+                        ("jackknife t only", "its jackknife part"),
+                        ("held", "reported interval with the lag and ring held")):
+        print(f"{title}:")
         for c in KEEP:
             i = COEFF_NAMES.index(c)
             est = np.array([r[name][0][i] for r in runs])

@@ -66,6 +66,15 @@ def test_noisy_recovery_within_10_percent_and_covered(robot, sessions, which, ot
     assert all(e <= 0.01 for n, e in errs.items() if n != "rho_m_x"), errs
     _covers(res, true)
     q = res.quality
+    # the reported interval holds both of its parts, and the jackknife part is symmetric
+    # about the estimate (unless clipped at zero)
+    for n in res.free:
+        i = COEFF_NAMES.index(n)
+        (blo, bhi), (jlo, jhi) = q["intervals"]["bootstrap"][n], q["intervals"]["jackknife_t"][n]
+        assert res.ci95[i, 0] == min(blo, jlo) and res.ci95[i, 1] == max(bhi, jhi)
+        v = res.coeffs.as_array()[i]
+        if jlo > 0:
+            assert v - jlo == pytest.approx(jhi - v, rel=1e-9)
     # the 0.5 ms receive latency (the measured shape already lags the command) and the ring
     assert abs(q["lag_s"] - 0.0005) < 1.5e-4
     ring = q["mount"]["resonance"]

@@ -17,6 +17,7 @@ over trials whose replicates re-estimate the lag and the ring; leave-trials-out 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -29,7 +30,7 @@ from amoebot.shared.regressor import regressor
 from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
 from amoebot.sysid_rig.geometry import BODY_ROWS, CHANNELS, RigGeometry
 from amoebot.sysid_rig.mount import find_ring, still_segments
-from amoebot.sysid_rig.nuisance import Nuisance, Sampling, refine
+from amoebot.sysid_rig.nuisance import MIN_GAIN, Nuisance, Sampling, initial_ring, refine
 from amoebot.sysid_rig.session import Session, Trial
 from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, gram_blocks, parse_constraint
 
@@ -50,6 +51,7 @@ class FitOptions:
     fit_rate_hz: float | None = None  # None: min(fs, 10 x cutoff)
     use_commanded: bool | None = None  # None: as the session's driver says (else measured)
     direction: str | None = None  # only trials of this direction
+    servo_tau_s: float = 0.0  # commanded shape -> a first-order servo of this time constant
     mount: str = "model"  # model: fit the mount resonance; cutoff: cut below it; off
     bootstrap: int = 200
     bootstrap_nuisance: bool = True  # replicates re-estimate the lag and ring (else held)
@@ -69,6 +71,12 @@ class Prepared:
     rd: np.ndarray
     rdd: np.ndarray
     obs_raw: np.ndarray  # (n, 3) thrust, lateral, torque (N, N, N*m), tared, unfiltered
+
+
+def _drop_weak_ring(theta: Nuisance) -> Nuisance:
+    if theta.ring is not None and theta.ring.gain < MIN_GAIN:
+        return replace(theta, ring=None)
+    return theta
 
 
 def rig_model(robot: Robot, geometry: RigGeometry, coeffs: Coefficients | None = None):
@@ -128,6 +136,15 @@ def sensor_grid(trial: Trial) -> tuple[np.ndarray, np.ndarray, float]:
     return o, t_force, 1.0 / dt
 
 
+def first_order(u: np.ndarray, tau: float, fs: float) -> np.ndarray:
+    """u (n, k) sampled at fs through 1 / (1 + s tau), at rest at u[0]: exact for u linear
+    between samples (a servo following its command; a delay alone leaves 4 % in rho_m_y
+    for a 30 ms servo, docs/rig.md)."""
+    a = math.exp(-1.0 / (fs * tau))
+    c = fs * tau * (1 - a)
+    return signal.lfilter([1 - c, c - a], [1, -a], u, axis=0, zi=(c * u[0])[None, :])[0]
+
+
 def prepare_trial(trial: Trial, geometry: RigGeometry, opts: FitOptions, grid: np.ndarray,
                   fs: float, shape_cutoff: float, lag_s: float = 0.0) -> Prepared:
     """Forces at the grid instants; the shape at the same instants minus ``lag_s``.
@@ -153,6 +170,8 @@ def prepare_trial(trial: Trial, geometry: RigGeometry, opts: FitOptions, grid: n
     body = np.column_stack([np.interp(grid, t_force, body[:, k]) for k in range(3)])
     oh = np.argsort(d["t"], kind="stable")
     q = np.column_stack([np.interp(grid - lag_s, d["t"][oh], d[c][oh]) for c in shape_cols])
+    if opts.servo_tau_s > 0:
+        q = first_order(q, opts.servo_tau_s, fs)
     qf = lowpass(q, shape_cutoff, fs, opts.order)
     dt = 1.0 / fs
     # derivatives of the filtered shape = filtered derivatives (linear filters commute)
@@ -236,6 +255,11 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     if opts.use_commanded is None:
         driver = (session.meta.get("calibration") or {}).get("driver") or {}
         opts = replace(opts, use_commanded=driver.get("fit_shape") == "commanded")
+    if not (np.isfinite(opts.servo_tau_s) and 0 <= opts.servo_tau_s <= 1.0):
+        raise FitError(f"servo time constant must be 0..1 s, got {opts.servo_tau_s!r}")
+    if opts.servo_tau_s > 0 and not opts.use_commanded:
+        raise FitError("a servo time constant models the commanded shape's servo: fit the "
+                       "commanded shape (--shape commanded) or drop --servo-tau")
     prob = _problem(opts)
     trials = [t for t in session.trials if opts.direction in (None, t.direction)]
     if not trials:
@@ -361,7 +385,10 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         lag0 = search_lag(f_c, R0, o0)
         R0 = regress([cropped(prepare_trial(trials[i], geom, opts, full_grid, fs, f_sh, lag0))
                       for i in sub])
-        theta = refine(replace(theta, lag_s=lag0), R0, o0, sm, lag0, prob).theta
+        if opts.mount == "model":  # where to start the ring from (two trials: both ways)
+            theta = replace(theta, ring=initial_ring(ring, R0[:2], o0[:2], sm, lag0, prob))
+        theta = _drop_weak_ring(refine(replace(theta, lag_s=lag0), R0, o0, sm, lag0,
+                                       prob).theta)
         del R0
         lap("align")
     if theta.lag_s != 0.0:
@@ -370,7 +397,13 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         lap("preprocess")
     R_raw = regress(prepared)
     lap("regressor")
+    if opts.mount == "model" and opts.lag_s is not None:
+        theta = replace(theta, ring=initial_ring(ring, R_raw[:2], obs[:2], sm, theta.lag_s,
+                                                 prob))
     lin = refine(theta, R_raw, obs, sm, theta.lag_s, prob)
+    if lin.theta.ring is not None and lin.theta.ring.gain < MIN_GAIN:
+        # a ring too weak to identify is not reported or carried as a nuisance
+        lin = refine(_drop_weak_ring(lin.theta), R_raw, obs, sm, theta.lag_s, prob)
     del R_raw
     theta, rho = lin.theta, lin.rho
     mount = theta.ring if theta.ring is not None else ring
@@ -455,7 +488,8 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                        + (" lowered to half the mount resonance" if f_c != f_c0 else "")),
         },
         "mount": {"handling": opts.mount,
-                  "resonance": mount.as_dict() if mount is not None else None},
+                  "resonance": mount.as_dict() if mount is not None else None,
+                  "still_phase_fit": ring.as_dict() if ring is not None else None},
         "lag_s": theta.lag_s,
         "lag": "estimated (force clock relative to shape clock)" if opts.lag_s is None
                else "given",
@@ -466,6 +500,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         "free": list(prob.free),
         "constraints": list(opts.constraints),
         "shape_source": "commanded" if opts.use_commanded else "measured",
+        "servo_tau_s": opts.servo_tau_s,
         "bootstrap": opts.bootstrap,
         "bootstrap_method": ("over trials, the lag and ring re-estimated in each replicate"
                              if p_extra else "over trials") +

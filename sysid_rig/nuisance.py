@@ -113,7 +113,10 @@ class Sampling:
         self.Q = np.linalg.qr(np.column_stack([np.ones_like(t), t - t.mean()]))[0]
 
     def rows(self, lowpassed: np.ndarray) -> np.ndarray:
-        y = lowpassed[self.pick]
+        return self.project(lowpassed[self.pick])
+
+    def project(self, y: np.ndarray) -> np.ndarray:
+        """Picked samples (m, nr, ...) -> fit rows (m * nr, ...), detrended."""
         if self.detrend:
             flat = y.reshape(len(y), -1)
             y = (flat - self.Q @ (self.Q.T @ flat)).reshape(y.shape)
@@ -205,3 +208,49 @@ def _converged(names: tuple[str, ...], d: np.ndarray, theta: Nuisance) -> bool:
     if theta.ring is not None:
         tol.update(f0_hz=1e-4 * theta.ring.f0_hz, zeta=1e-3 * theta.ring.zeta)
     return all(abs(x) <= tol[n] for n, x in zip(names, d, strict=True))
+
+
+
+def initial_ring(still: Mount | None, Rs: list[np.ndarray], Os: list[np.ndarray],
+                 sm: Sampling, lag_ref: float, prob: Problem, f_lo: float = 2.0,
+                 f_hi: float = 100.0, min_removed: float = 0.01) -> Mount | None:
+    """The mount ring to start Gauss-Newton from: the still-phase fit of mount.py or the
+    best of a grid, whichever explains more of the residual of a fit without a ring.
+
+    That residual is about g P((G - 1) F), F = R rho: for each (f0, zeta) the best g is
+    linear. The still-phase fit needs the ring to stand out after the motion, and a slow
+    servo's tail hides it there (the fit then came back with rho_m_x +89 %). None when no
+    candidate removes ``min_removed`` of the residual.
+    """
+    lin = linearise(Nuisance(lag_ref, None, fit_lag=False), Rs, Os, sm, lag_ref, prob)
+    e = np.concatenate([O - A @ lin.rho for O, A in zip(lin.O, lin.A, strict=True)])
+    ee = float(e @ e)
+    # The low-pass commutes with the mount's filter, so the candidates filter the low-passed
+    # force at the fit's rate (a start value: the bilinear map's warping does not matter).
+    step = int(sm.pick[1] - sm.pick[0]) if len(sm.pick) > 1 else 1
+    uniform = len(sm.pick) > 1 and np.all(np.diff(sm.pick) == step)
+    fs_scan = sm.fs / step if uniform else sm.fs
+    F = [sm.smooth(R @ lin.rho) for R in Rs]
+    F = [Fk[sm.pick] for Fk in F] if uniform else F
+
+    def removal(f0: float, zeta: float) -> tuple[float, float]:
+        unit = Mount(f0, zeta, 1.0)
+        y = np.concatenate([(sm.project(unit.filter(Fk, fs_scan) - Fk) if uniform
+                             else sm.rows(unit.filter(Fk, fs_scan) - Fk)).reshape(-1)
+                            for Fk in F])
+        yy, ye = float(y @ y), float(y @ e)
+        return (ye * ye / yy, ye / yy) if yy > 0 and ye > 0 else (0.0, 0.0)
+
+    f_top = min(f_hi, 0.4 * fs_scan)
+    grid = [(float(f), z) for f in f_lo * 1.02 ** np.arange(int(np.log(f_top / f_lo)
+                                                              / np.log(1.02)) + 1)
+            for z in (0.03, 0.1)]
+    if still is not None:
+        grid.append((still.f0_hz, still.zeta))
+    scored = [(*removal(f, z), f, z) for f, z in grid]
+    removed, gain, f0, zeta = max(scored)
+    if ee <= 0 or removed < min_removed * ee:
+        return None
+    fit_r2 = still.fit_r2 if still is not None and (f0, zeta) == (still.f0_hz, still.zeta) \
+        else 0.0
+    return Mount(f0, zeta, min(gain, 1.0), fit_r2)

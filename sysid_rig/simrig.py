@@ -74,6 +74,7 @@ class SensorModel:
     resonance_zeta: float = 0.03
     resonance_gain: float = 0.0
     servo_delay_s: float = 0.0  # actual motion lags the command by this much
+    servo_tau_s: float = 0.0  # and follows it through a first-order lag of this time constant
     servo_counts_per_rev: int = 0  # >0: measured angle quantised like the encoder
 
     @classmethod
@@ -124,6 +125,35 @@ class _Segment:
     ft: np.ndarray  # (m, 6) sensor-frame contribution from sample k0 on
 
 
+def first_order_servo(fn: ShapeFn, tau: float, t0: float, t1: float,
+                      dt: float = 1e-4) -> ShapeFn:
+    """The shape of a servo following fn through 1 / (1 + s tau), at rest at fn(t0) before
+    t0 and held at fn's response after t1. y' = (u - y) / tau and y'' = (u' - y') / tau
+    come from the ODE itself, y from its exact solution for u linear across each dt."""
+    tf = np.arange(t0, t1 + dt, dt)
+    u, ud, _ = fn(tf)
+    a = math.exp(-dt / tau)
+    # exact for a piecewise-linear input: y_n = a y_{n-1} + (1 - c) u_n + (c - a) u_{n-1}
+    c = tau / dt * (1 - a)
+    y = signal.lfilter([1 - c, c - a], [1, -a], u, axis=0, zi=(c * u[0])[None, :])[0]
+    yd = (u - y) / tau
+    ydd = (ud - yd) / tau
+
+    def g(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        r, rd, rdd = fn(t)
+        ins = (t >= tf[0]) & (t <= tf[-1])
+        for out, src in ((r, y), (rd, yd), (rdd, ydd)):
+            for k in range(out.shape[1]):
+                out[ins, k] = np.interp(t[ins], tf, src[:, k])
+        after = t > tf[-1]
+        if after.any():
+            r[after], rd[after], rdd[after] = y[-1], 0.0, 0.0
+        return r, rd, rdd
+
+    return g
+
+
 class SimBench:
     """The fin, its servo and its load cell on a fixed base, sampled at ``rate_hz``."""
 
@@ -170,6 +200,8 @@ class SimBench:
         k0 = int(math.ceil((t0 + lag + lo) * self.rate_hz))
         k1 = int(math.ceil((t0 + lag + hi + self.tail_s) * self.rate_hz))
         t_loc = np.arange(k0, k1) / self.rate_hz - (t0 + lag)
+        if self.sensor.servo_tau_s > 0:
+            fn = first_order_servo(fn, self.sensor.servo_tau_s, lo - 0.5, hi + self.tail_s)
         r, rd, rdd = fn(t_loc)
         f_body = _true_force(self.model, r, rd, rdd)
         f = self.geometry.body_to_sensor(f_body)

@@ -80,6 +80,10 @@ def sessions(tmp_path_factory, robot, thesis_prim):
                 "other_noisy": (OTHER, SensorModel.preset("realistic"), 10),
                 "thesis_noise_only": (robot.coeffs(), dataclasses.replace(
                     SensorModel.preset("realistic"), resonance_gain=0.0), 6),
+                "thesis_servo_realistic": (robot.coeffs(), dataclasses.replace(
+                    SensorModel.preset("realistic"), servo_delay_s=0.01, servo_tau_s=0.03), 10),
+                "thesis_servo_first_order": (robot.coeffs(), dataclasses.replace(
+                    SensorModel.preset("noiseless"), servo_delay_s=0.01, servo_tau_s=0.03), 3),
             }[name]
             simulate_session(out, thesis_prim, robot, coeffs, sensor, trials_per_direction=n,
                              seed=7)

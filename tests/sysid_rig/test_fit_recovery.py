@@ -14,6 +14,7 @@ import pytest
 from amoebot.shared.robot import COEFF_NAMES
 from amoebot.sysid_rig.fit import FitOptions, fit_session
 from amoebot.sysid_rig.session import read_session
+from amoebot.sysid_rig.solve import FitError
 
 
 def _check(res, true, tol):
@@ -132,3 +133,45 @@ def test_constraint_is_honoured(robot, sessions):
     c = res.coeffs
     assert 4 * c.rho_m_x >= c.rho_m_y - 1e-9
     assert all(4 * b[0] >= b[1] - 1e-6 for b in res.boot)
+
+
+def test_a_first_order_servo_needs_its_model_when_fitting_the_command(robot, sessions):
+    """The fin follows its command 10 ms late through a 30 ms first-order lag (a servo, not
+    a delay). Fitted on the measured shape the coefficients come back; on the commanded
+    shape with a delay only they are biased by several percent (the lag search cannot
+    turn a lag filter into a delay); with the servo's time constant given they come back."""
+    s = read_session(sessions("thesis_servo_first_order"))
+    true = robot.coeffs()
+    common = dict(bootstrap=0, mount="off")
+    _check(fit_session(s, robot, FitOptions(**common)), true, 0.02)
+    delay_only = fit_session(s, robot, FitOptions(use_commanded=True, **common))
+    est, tru = delay_only.coeffs.as_array(), true.as_array()
+    i = COEFF_NAMES.index("rho_m_y")
+    assert abs(est[i] / tru[i] - 1) > 0.02  # measured: -4.3 %
+    modelled = fit_session(s, robot, FitOptions(use_commanded=True, servo_tau_s=0.03,
+                                                **common))
+    _check(modelled, true, 0.02)
+    assert abs(modelled.quality["lag_s"] - 0.0105) < 2e-4  # the 10 ms delay + 0.5 ms latency
+
+
+def test_servo_time_constant_is_for_the_commanded_shape(robot, sessions):
+    with pytest.raises(FitError, match="commanded shape"):
+        fit_session(read_session(sessions("thesis_clean")), robot,
+                    FitOptions(servo_tau_s=0.03, use_commanded=False, bootstrap=0))
+    with pytest.raises(FitError, match=r"0\.\.1 s"):
+        fit_session(read_session(sessions("thesis_clean")), robot,
+                    FitOptions(servo_tau_s=float("nan"), use_commanded=True, bootstrap=0))
+
+
+def test_a_ring_the_still_phase_hides_is_found_in_the_residual(robot, sessions):
+    """With a slow servo the fin is still moving (exponentially) while the ring decays, so
+    the still-phase fit finds nothing; the ring is then found in the residual of a fit
+    without it (without it rho_m_x came back +89 %)."""
+    res = fit_session(read_session(sessions("thesis_servo_realistic")), robot, FitOptions())
+    mount = res.quality["mount"]
+    assert mount["still_phase_fit"] is None
+    assert mount["resonance"]["f0_hz"] == pytest.approx(15.0, rel=0.01)
+    assert mount["resonance"]["gain"] == pytest.approx(0.2, rel=0.1)
+    errs = _check(res, robot.coeffs(), 0.10)
+    assert all(e <= 0.01 for n, e in errs.items() if n != "rho_m_x"), errs
+    _covers(res, robot.coeffs())

@@ -15,8 +15,8 @@ What the session records for each load-cell sample, at its host receive time:
 - measured: the shape the robot last reported (telemetry, 10 Hz, held until the next).
 
 A 10 Hz shape cannot be differentiated twice, so a session recorded this way is fitted on
-the commanded shape, and the fit finds the servo's lag (``describe()["fit_shape"]``;
-``rig fit`` follows it).
+the commanded shape (``describe()["fit_shape"]``; ``rig fit`` follows it): the fit finds
+the servo's delay, and ``--servo-tau`` models a first-order servo.
 
 Servicing: ``service(now)`` polls the link, keeps the session (claim, torque) and sends the
 next window when one is due. With the real clock ``start()`` runs it on a thread; with the
@@ -33,11 +33,15 @@ from typing import Any
 
 import numpy as np
 
+from amoebot.shared import protocol as proto
 from amoebot.shared.errors import AmoebotError
 from amoebot.sysid_rig.primitives import Primitive, ShapePath
 
-WINDOW_PERIOD_S = 0.1  # the pilot's 10 Hz
-POINTS, POINT_DT = 30, 0.01  # a 300 ms horizon, as the pilot sends
+# setpoints on the firmware's control grid; a window every 100 ms with a 300 ms horizon,
+# as the pilot sends them (one or two lost datagrams do not stall the fin)
+POINT_DT = float(proto.spec()["timing"]["control_period_s"])
+WINDOW_PERIOD_S = 0.1
+POINTS = 30
 LOST_AFTER_S = 1.0  # no telemetry for this long during a trial: the link is lost
 
 

@@ -210,7 +210,6 @@ def _converged(names: tuple[str, ...], d: np.ndarray, theta: Nuisance) -> bool:
     return all(abs(x) <= tol[n] for n, x in zip(names, d, strict=True))
 
 
-
 def initial_ring(still: Mount | None, Rs: list[np.ndarray], Os: list[np.ndarray],
                  sm: Sampling, lag_ref: float, prob: Problem, f_lo: float = 2.0,
                  f_hi: float = 100.0, min_removed: float = 0.01) -> Mount | None:
@@ -226,7 +225,8 @@ def initial_ring(still: Mount | None, Rs: list[np.ndarray], Os: list[np.ndarray]
     e = np.concatenate([O - A @ lin.rho for O, A in zip(lin.O, lin.A, strict=True)])
     ee = float(e @ e)
     # The low-pass commutes with the mount's filter, so the candidates filter the low-passed
-    # force at the fit's rate (a start value: the bilinear map's warping does not matter).
+    # force at the fit's rate, their frequency pre-warped so that the bilinear map puts the
+    # resonance where the full-rate filter has it.
     step = int(sm.pick[1] - sm.pick[0]) if len(sm.pick) > 1 else 1
     uniform = len(sm.pick) > 1 and np.all(np.diff(sm.pick) == step)
     fs_scan = sm.fs / step if uniform else sm.fs
@@ -234,7 +234,8 @@ def initial_ring(still: Mount | None, Rs: list[np.ndarray], Os: list[np.ndarray]
     F = [Fk[sm.pick] for Fk in F] if uniform else F
 
     def removal(f0: float, zeta: float) -> tuple[float, float]:
-        unit = Mount(f0, zeta, 1.0)
+        f_digital = sm.fs / np.pi * np.arctan(np.pi * f0 / sm.fs)
+        unit = Mount(float(fs_scan / np.pi * np.tan(np.pi * f_digital / fs_scan)), zeta, 1.0)
         y = np.concatenate([(sm.project(unit.filter(Fk, fs_scan) - Fk) if uniform
                              else sm.rows(unit.filter(Fk, fs_scan) - Fk)).reshape(-1)
                             for Fk in F])
@@ -248,6 +249,8 @@ def initial_ring(still: Mount | None, Rs: list[np.ndarray], Os: list[np.ndarray]
     if still is not None:
         grid.append((still.f0_hz, still.zeta))
     scored = [(*removal(f, z), f, z) for f, z in grid]
+    if not scored:  # a fit rate too low to hold any candidate ring
+        return None
     removed, gain, f0, zeta = max(scored)
     if ee <= 0 or removed < min_removed * ee:
         return None

@@ -10,7 +10,7 @@ import pytest
 from amoebot.shared.robot import COEFF_NAMES
 from amoebot.sysid_rig.fit import lowpass
 from amoebot.sysid_rig.mount import Mount
-from amoebot.sysid_rig.nuisance import Nuisance, Sampling, refine
+from amoebot.sysid_rig.nuisance import Nuisance, Sampling, initial_ring, refine
 from amoebot.sysid_rig.solve import MODEL_FREE, Problem
 
 FS = 1000.0
@@ -107,3 +107,20 @@ def test_detrend_removes_each_trials_drift_and_nothing_else():
     assert ref[[0, 1, 5]] == pytest.approx(RHO[[0, 1, 5]], rel=2e-3)  # a slope-like part
     off = refine(start, Rs, drifted, SM, TRUE_LAG, PROB).rho           # of R is lost, no more
     assert abs(off[0] / RHO[0] - 1) > 10 * abs(ref[0] / RHO[0] - 1)
+
+
+def test_initial_ring_is_found_in_the_residual_of_a_ringless_fit():
+    """No still-phase estimate: the grid over (f0, zeta) finds the ring the data hold to its
+    2 % frequency step, with a gain close to the truth; data without a ring give none that
+    matters (below the 1 % residual it must remove, or with a negligible gain)."""
+    Rs = [regressor_at(TRUE_LAG), 0.6 * regressor_at(TRUE_LAG)]
+    Os = [observe(TRUE_RING, TRUE_LAG), 0.6 * observe(TRUE_RING, TRUE_LAG)]
+    ring = initial_ring(None, Rs, Os, SM, TRUE_LAG, PROB)
+    assert ring.f0_hz == pytest.approx(15.0, rel=0.02)
+    assert ring.gain == pytest.approx(0.2, rel=0.3)
+    plain = [observe(Mount(15.0, 0.05, 0.0), TRUE_LAG, noise=1e-3, seed=s) for s in (1, 2)]
+    none = initial_ring(None, Rs, plain, SM, TRUE_LAG, PROB)
+    assert none is None or none.gain < 0.02
+    # a still-phase estimate that is right is kept (its score beats the grid's neighbours)
+    kept = initial_ring(Mount(15.0, 0.05, 0.0, 0.9), Rs, Os, SM, TRUE_LAG, PROB)
+    assert (kept.f0_hz, kept.zeta, kept.fit_r2) == (15.0, 0.05, 0.9)

@@ -315,6 +315,15 @@ def _rows(text: str) -> tuple[str, ...]:
     return rows
 
 
+def _servo_tau(text: str) -> float | None:
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise click.BadParameter(f"--servo-tau wants seconds or auto, got {text!r}") from None
+
+
 def _fit_options(model_name, free, fix, constraint, rows, cutoff, order, window, lag,
                  direction, bootstrap, shape, servo_tau, mount, seed):
     from amoebot.sysid_rig.fit import FitOptions
@@ -336,7 +345,7 @@ def _fit_options(model_name, free, fix, constraint, rows, cutoff, order, window,
         order=order,
         window_s=_pair(window, "--window"), lag_s=lag, direction=direction,
         bootstrap=bootstrap, use_commanded={"auto": None, "commanded": True}.get(shape, False),
-        servo_tau_s=servo_tau, mount=mount, seed=seed,
+        servo_tau_s=_servo_tau(servo_tau), mount=mount, seed=seed,
     )
 
 
@@ -364,11 +373,11 @@ def _fit_flags(f):
                      default="auto", show_default=True,
                      help="Shape to fit against; auto: measured, unless the session was "
                           "recorded through the robot link (10 Hz telemetry): commanded."),
-        click.option("--servo-tau", type=float, default=0.0, show_default=True,
-                     metavar="SECONDS",
+        click.option("--servo-tau", default="auto", show_default=True,
+                     metavar="SECONDS|auto",
                      help="With the commanded shape: the servo follows it through a "
-                          "first-order lag of this time constant (a delay alone is found "
-                          "by the lag search)."),
+                          "first-order lag of this time constant (s); auto estimates it "
+                          "(with the lag searched; 0 with --lag), 0 means a pure delay."),
         click.option("--mount", type=click.Choice(["model", "cutoff", "off"]),
                      default="model", show_default=True,
                      help="Mount resonance: model it, filter below it, or ignore it."),

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy import signal, stats
+from scipy import optimize, signal, stats
 
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.hydro import AmoebotModel
@@ -51,7 +51,10 @@ class FitOptions:
     fit_rate_hz: float | None = None  # None: min(fs, 10 x cutoff)
     use_commanded: bool | None = None  # None: as the session's driver says (else measured)
     direction: str | None = None  # only trials of this direction
-    servo_tau_s: float = 0.0  # commanded shape -> a first-order servo of this time constant
+    # the commanded shape -> a first-order servo of this time constant (s); None: estimate
+    # it when fitting the commanded shape with the lag searched, else 0
+    servo_tau_s: float | None = 0.0
+    max_servo_tau_s: float = 0.1  # the search range of the estimate
     mount: str = "model"  # model: fit the mount resonance; cutoff: cut below it; off
     bootstrap: int = 200
     bootstrap_nuisance: bool = True  # replicates re-estimate the lag and ring (else held)
@@ -255,6 +258,9 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     if opts.use_commanded is None:
         driver = (session.meta.get("calibration") or {}).get("driver") or {}
         opts = replace(opts, use_commanded=driver.get("fit_shape") == "commanded")
+    tau_search = opts.servo_tau_s is None and bool(opts.use_commanded) and opts.lag_s is None
+    if opts.servo_tau_s is None:
+        opts = replace(opts, servo_tau_s=0.0)
     if not (np.isfinite(opts.servo_tau_s) and 0 <= opts.servo_tau_s <= 1.0):
         raise FitError(f"servo time constant must be 0..1 s, got {opts.servo_tau_s!r}")
     if opts.servo_tau_s > 0 and not opts.use_commanded:
@@ -383,15 +389,39 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         R0 = regress([prepared[i] for i in sub])
         lap("regressor")
         lag0 = search_lag(f_c, R0, o0)
-        R0 = regress([cropped(prepare_trial(trials[i], geom, opts, full_grid, fs, f_sh, lag0))
-                      for i in sub])
-        if opts.mount == "model":  # where to start the ring from (two trials: both ways)
-            theta = replace(theta, ring=initial_ring(ring, R0[:2], o0[:2], sm, lag0, prob))
-        theta = _drop_weak_ring(refine(replace(theta, lag_s=lag0), R0, o0, sm, lag0,
-                                       prob).theta)
+
+        def regress_sub(o: FitOptions, lag: float) -> list[np.ndarray]:
+            return regress([cropped(prepare_trial(trials[i], geom, o, full_grid, fs, f_sh,
+                                                  lag)) for i in sub])
+
+        def start(R: list[np.ndarray], lag: float) -> Nuisance:
+            """Where to start: the lag, and the ring from two trials (both directions)."""
+            if opts.mount != "model":
+                return replace(theta, lag_s=lag)
+            return replace(theta, lag_s=lag,
+                           ring=initial_ring(ring, R[:2], o0[:2], sm, lag, prob))
+
+        if tau_search:
+            # The servo's time constant: the profile residual over tau (a first-order lag
+            # of tau delays like tau, so the pure delay left is about lag0 - tau).
+            def profile(tau: float) -> float:
+                o = replace(opts, servo_tau_s=float(tau))
+                R = regress_sub(o, lag0 - tau)
+                lin_t = refine(start(R, lag0 - tau), R, o0, sm, lag0 - tau, prob)
+                return float(sum(np.sum((O - A @ lin_t.rho) ** 2)
+                                 for A, O in zip(lin_t.A, lin_t.O, strict=True)))
+
+            tau = float(optimize.minimize_scalar(
+                profile, bounds=(0.0, opts.max_servo_tau_s), method="bounded",
+                options={"xatol": 2e-4}).x)
+            opts = replace(opts, servo_tau_s=tau)
+            lag0 = lag0 - tau
+        R0 = regress_sub(opts, lag0)
+        theta = start(R0, lag0)
+        theta = _drop_weak_ring(refine(theta, R0, o0, sm, lag0, prob).theta)
         del R0
         lap("align")
-    if theta.lag_s != 0.0:
+    if theta.lag_s != 0.0 or opts.servo_tau_s > 0:
         prepared = [cropped(prepare_trial(t, geom, opts, full_grid, fs, f_sh, theta.lag_s))
                     for t in trials]
         lap("preprocess")
@@ -406,7 +436,8 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         lin = refine(_drop_weak_ring(lin.theta), R_raw, obs, sm, theta.lag_s, prob)
     del R_raw
     theta, rho = lin.theta, lin.rho
-    mount = theta.ring if theta.ring is not None else ring
+    # what is reported: the modelled ring (none if too weak), or the one cut below
+    mount = theta.ring if opts.mount == "model" else ring
     lap("solve")
 
     # Bootstrap over trials (whole trials: their noise and ringing are correlated), each
@@ -501,6 +532,8 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         "constraints": list(opts.constraints),
         "shape_source": "commanded" if opts.use_commanded else "measured",
         "servo_tau_s": opts.servo_tau_s,
+        "servo_tau": "estimated (held in the bootstrap)" if tau_search else
+                     ("given" if opts.servo_tau_s > 0 else "none (a pure delay)"),
         "bootstrap": opts.bootstrap,
         "bootstrap_method": ("over trials, the lag and ring re-estimated in each replicate"
                              if p_extra else "over trials") +

@@ -152,6 +152,25 @@ def test_a_first_order_servo_needs_its_model_when_fitting_the_command(robot, ses
                                                 **common))
     _check(modelled, true, 0.02)
     assert abs(modelled.quality["lag_s"] - 0.0105) < 2e-4  # the 10 ms delay + 0.5 ms latency
+    estimated = fit_session(s, robot, FitOptions(use_commanded=True, servo_tau_s=None,
+                                                 **common))
+    assert estimated.quality["servo_tau_s"] == pytest.approx(0.03, abs=5e-4)
+    assert abs(estimated.quality["lag_s"] - 0.0105) < 5e-4
+    _check(estimated, true, 0.02)
+
+
+def test_servo_time_constant_estimated_with_noise_and_ring(robot, sessions):
+    """The same servo with the realistic sensor, fitted on the commanded shape only (as a
+    session recorded through the robot link is): the time constant, the delay, the ring
+    and the coefficients all come back."""
+    res = fit_session(read_session(sessions("thesis_servo_realistic")), robot,
+                      FitOptions(use_commanded=True, servo_tau_s=None, bootstrap=50))
+    q = res.quality
+    assert q["servo_tau_s"] == pytest.approx(0.03, abs=2e-3)
+    assert abs(q["lag_s"] - 0.0105) < 2e-3
+    assert q["mount"]["resonance"]["f0_hz"] == pytest.approx(15.0, rel=0.01)
+    errs = _check(res, robot.coeffs(), 0.10)
+    assert all(e <= 0.01 for n, e in errs.items() if n != "rho_m_x"), errs
 
 
 def test_servo_time_constant_is_for_the_commanded_shape(robot, sessions):

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy import optimize, signal, stats
+from scipy import optimize, signal
 
 from amoebot.shared.errors import FileFormatError
 from amoebot.shared.hydro import AmoebotModel
@@ -33,6 +33,7 @@ from amoebot.sysid_rig.mount import find_ring, still_segments
 from amoebot.sysid_rig.nuisance import MIN_GAIN, Nuisance, Sampling, initial_ring, refine
 from amoebot.sysid_rig.session import Session, Trial
 from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, gram_blocks, parse_constraint
+from amoebot.sysid_rig.uncertainty import trial_uncertainty, validate
 
 
 @dataclass(frozen=True)
@@ -210,15 +211,6 @@ def _problem(opts: FitOptions) -> Problem:
         fixed[COEFF_NAMES.index(name)] = float(v)
     cons = tuple(parse_constraint(c) for c in opts.constraints)
     return Problem(tuple(n for n in COEFF_NAMES if n in free), fixed, cons)
-
-
-def _nrmse_r2(y: np.ndarray, yhat: np.ndarray) -> tuple[float, float]:
-    err = y - yhat
-    rng = np.ptp(y)
-    sst = np.sum((y - y.mean()) ** 2)
-    nrmse = float(np.sqrt(np.mean(err**2)) / rng) if rng > 0 else float("nan")
-    r2 = float(1 - np.sum(err**2) / sst) if sst > 0 else float("nan")
-    return nrmse, r2
 
 
 def shifted(x: np.ndarray, at: np.ndarray, shift: float) -> np.ndarray:
@@ -440,69 +432,10 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     mount = theta.ring if opts.mount == "model" else ring
     lap("solve")
 
-    # Bootstrap over trials (whole trials: their noise and ringing are correlated), each
-    # replicate re-estimating the lag and the ring to first order (nuisance.py).
-    p_extra = len(lin.names) if opts.bootstrap_nuisance else 0
-    plain = list(zip(lin.A, lin.O, strict=True))
-    H, g, _c, scale = gram_blocks(lin.blocks() if p_extra else plain, prob)
-    rng = np.random.default_rng(opts.seed)
-    K = len(lin.A)
-    boot = np.empty((opts.bootstrap, 6))
-    boot_theta = np.empty((opts.bootstrap, p_extra))
-    for b in range(opts.bootstrap):
-        w = np.bincount(rng.integers(0, K, K), minlength=K).astype(float)
-        boot[b], boot_theta[b] = prob.solve_augmented(np.tensordot(w, H, 1), w @ g, scale,
-                                                      p_extra)
-    # Few trials make a bootstrap over them too narrow (its spread is the plug-in variance,
-    # low by (K-1)/K, and the normal quantile ignores that it is estimated from K trials):
-    # the intervals spread the replicates about the estimate by sqrt(K/(K-1)) t_{K-1}/z,
-    # 1.10 at K = 20 (benchmarks/rig_coverage.py). `boot` keeps the replicates themselves.
-    widen = 1.0
-    if K > 2:
-        widen = float(np.sqrt(K / (K - 1)) * stats.t.ppf(0.975, K - 1) / stats.norm.ppf(0.975))
-    spread = np.maximum(rho + widen * (boot - rho), 0.0)
-    std = np.full(6, np.nan)
-    ci = np.full((6, 2), np.nan)
-    ci_boot = ci.copy()
-    ci_jack = ci.copy()
-    if opts.bootstrap > 1:
-        std[prob.idx] = spread[:, prob.idx].std(axis=0, ddof=1)
-        ci_boot[prob.idx] = np.percentile(spread[:, prob.idx], [2.5, 97.5], axis=0).T
-        ci = ci_boot.copy()
-    if K > 2 and opts.bootstrap > 1:
-        # Leave-one-trial-out jackknife with a t interval: on 48 simulated sessions the
-        # percentile bootstrap covered the truth 90-94 % of the time, the jackknife 92-96 %;
-        # the reported interval is the bootstrap's, extended to the jackknife's where wider.
-        jack = np.array([prob.solve_augmented(H.sum(0) - H[k], g.sum(0) - g[k], scale,
-                                              p_extra)[0] for k in range(K)])
-        sd = np.sqrt((K - 1) / K * np.sum((jack - jack.mean(0)) ** 2, axis=0))
-        half = stats.t.ppf(0.975, K - 1) * sd
-        ci_jack[prob.idx] = np.column_stack([np.maximum(rho - half, 0.0), rho + half])[prob.idx]
-        ci[prob.idx, 0] = np.minimum(ci_boot[prob.idx, 0], ci_jack[prob.idx, 0])
-        ci[prob.idx, 1] = np.maximum(ci_boot[prob.idx, 1], ci_jack[prob.idx, 1])
-    for c in (ci, ci_boot, ci_jack):
-        c[prob.fixed_idx] = prob.fixed[prob.fixed_idx, None]
-    nuisance: dict[str, Any] = {}
-    for j, name in enumerate(lin.names):
-        v = float(theta.values()[name])
-        nuisance[name] = {"value": v}
-        if opts.bootstrap > 1 and p_extra:
-            d = widen * boot_theta[:, j]
-            nuisance[name]["std"] = float(d.std(ddof=1))
-            nuisance[name]["ci95"] = [v + float(x) for x in np.percentile(d, [2.5, 97.5])]
+    unc = trial_uncertainty(lin, prob, opts.bootstrap, opts.bootstrap_nuisance, opts.seed)
     lap("bootstrap")
-
-    # leave-trials-out validation: every trial predicted by a fit that never saw it
-    folds = max(2, min(opts.folds, K)) if K > 1 else 1
-    fold_of = np.arange(K) % folds
-    pred: list[np.ndarray | None] = [None] * K
-    for f in range(folds):
-        train = fold_of != f
-        if not train.any() or train.all():
-            continue
-        rho_f, d_f = prob.solve_augmented(H[train].sum(0), g[train].sum(0), scale, p_extra)
-        for k in np.flatnonzero(~train):
-            pred[k] = (lin.A[k] @ rho_f + lin.J[k][:, :p_extra] @ d_f).reshape(-1, nr)
+    val = validate(lin, prob, unc, opts.rows, opts.folds)
+    K = len(lin.A)
     quality: dict[str, Any] = {
         "trials": K,
         "samples_per_trial": int(win.sum()),
@@ -524,7 +457,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         "lag_s": theta.lag_s,
         "lag": "estimated (force clock relative to shape clock)" if opts.lag_s is None
                else "given",
-        "nuisance": nuisance,
+        "nuisance": unc.nuisance,
         "gauss_newton_iterations": lin.iterations,
         "window_s": [float(grid[idx][win][0]), float(grid[idx][win][-1])],
         "rows": list(opts.rows),
@@ -535,35 +468,18 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         "servo_tau": "estimated (held in the bootstrap)" if tau_search else
                      ("given" if opts.servo_tau_s > 0 else "none (a pure delay)"),
         "bootstrap": opts.bootstrap,
-        "bootstrap_method": ("over trials, the lag and ring re-estimated in each replicate"
-                             if p_extra else "over trials") +
-                            f"; spread widened by {widen:.3f} for {K} trials",
+        "bootstrap_method": unc.method,
         "interval": "95 %: the bootstrap percentile interval, extended to the leave-one-trial-"
                     "out jackknife t interval where that is wider",
-        "intervals": {"bootstrap": {n: ci_boot[i].tolist() for i, n in enumerate(COEFF_NAMES)},
-                      "jackknife_t": {n: ci_jack[i].tolist()
-                                      for i, n in enumerate(COEFF_NAMES)}},
-        "validation": {"method": f"leave-trials-out, {folds} folds", "nrmse": {}, "r2": {}},
-        "in_sample": {"nrmse": {}, "r2": {}},
-        "nrmse_definition": "RMS error / range of the measured channel",
+        "intervals": {"bootstrap": dict(zip(COEFF_NAMES, unc.ci_boot.tolist(), strict=True)),
+                      "jackknife_t": dict(zip(COEFF_NAMES, unc.ci_jack.tolist(),
+                                              strict=True))},
+        **val,
     }
-    obs = np.concatenate([O.reshape(-1, nr) for O in lin.O])
-    fit_in = np.concatenate([(A @ rho).reshape(-1, nr) for A in lin.A])
-    have = [k for k in range(K) if pred[k] is not None]
-    for j, name in enumerate(opts.rows):
-        n_, r_ = _nrmse_r2(obs[:, j], fit_in[:, j])
-        quality["in_sample"]["nrmse"][name], quality["in_sample"]["r2"][name] = n_, r_
-        if have:
-            yv = np.concatenate([lin.O[k].reshape(-1, nr)[:, j] for k in have])
-            pv = np.concatenate([pred[k][:, j] for k in have])
-            n_, r_ = _nrmse_r2(yv, pv)
-            quality["validation"]["nrmse"][name], quality["validation"]["r2"][name] = n_, r_
-    A = np.concatenate(lin.A)[:, prob.idx]
-    sv = np.linalg.svd(A / np.linalg.norm(A, axis=0).clip(1e-300), compute_uv=False)
-    quality["condition_number"] = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     lap("validate")
     return FitResult(
-        coeffs=Coefficients.from_array(rho), free=prob.free, std=std, ci95=ci, boot=boot,
+        coeffs=Coefficients.from_array(rho), free=prob.free, std=unc.std, ci95=unc.ci,
+        boot=unc.boot,
         quality=quality, prepared=prepared, R=[A.reshape(-1, nr, 6) for A in lin.A],
         O=[O.reshape(-1, nr) for O in lin.O], t_fit=grid[idx][win], options=opts,
     )

@@ -445,6 +445,8 @@ def _print_fit(res, out) -> None:
     for row in val["nrmse"]:
         console.print(f"held-out {row}: NRMSE {100 * val['nrmse'][row]:.2f} %, "
                       f"R² {val['r2'][row]:.4f}")
+    for w in res.quality.get("warnings", []):
+        console.print(f"[yellow]warning:[/] {w}")
     nu = res.quality["nuisance"]
 
     def pm(name: str, scale: float, fmt: str) -> str:

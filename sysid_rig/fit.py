@@ -320,6 +320,11 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         return out
 
     obs = [p.obs_raw[:, rows] for p in prepared]
+    level = max(float(np.std(o)) for o in obs)
+    if not level > 1e-6:
+        raise FitError(f"{session.path}: the {'/'.join(opts.rows)} force is flat in every trial "
+                       f"(std {level:.2g} N): check the load cell's connection and which of "
+                       "its channels are thrust and lateral (session.json rig)")
 
     def residual(blocks: list[tuple[np.ndarray, np.ndarray]]) -> float:
         H, g, c, scale = gram_blocks(blocks, prob)
@@ -476,6 +481,11 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                                               strict=True))},
         **val,
     }
+    warnings = [f"the model explains {100 * max(r2, 0.0):.0f} % of the {row} force (R² "
+                f"{r2:.2f}): check the mounting's axes and signs (a flipped channel drives "
+                "coefficients to their bound 0)"
+                for row, r2 in val["in_sample"]["r2"].items() if not r2 >= 0.5]
+    quality["warnings"] = warnings
     lap("validate")
     return FitResult(
         coeffs=Coefficients.from_array(rho), free=prob.free, std=unc.std, ci95=unc.ci,

@@ -194,3 +194,26 @@ def test_a_ring_the_still_phase_hides_is_found_in_the_residual(robot, sessions):
     errs = _check(res, robot.coeffs(), 0.10)
     assert all(e <= 0.01 for n, e in errs.items() if n != "rho_m_x"), errs
     _covers(res, robot.coeffs())
+
+
+def test_flat_forces_are_an_error_not_zero_coefficients(tmp_path, robot, thesis_prim):
+    """A load cell that reads nothing (unplugged, or the wrong channels) must not come
+    back as a fit with every coefficient at its bound 0."""
+    from amoebot.shared.robot import Coefficients
+    from amoebot.sysid_rig.record import simulate_session
+    from amoebot.sysid_rig.simrig import SensorModel
+
+    out = tmp_path / "flat"
+    simulate_session(out, thesis_prim, robot, Coefficients(), SensorModel.preset("noiseless"),
+                     trials_per_direction=1, seed=0)
+    with pytest.raises(FitError, match=r"flat in every trial.*thrust and lateral"):
+        fit_session(read_session(out), robot, FitOptions(bootstrap=0))
+
+
+def test_a_flipped_channel_is_warned_about(robot, sessions):
+    s = read_session(sessions("thesis_clean"))
+    s.meta["rig"]["thrust_sign"] = -1  # the cell mounted the other way round, not recorded
+    res = fit_session(s, robot, FitOptions(bootstrap=0))
+    assert any("thrust force" in w and "signs" in w for w in res.quality["warnings"])
+    good = fit_session(read_session(sessions("thesis_clean")), robot, FitOptions(bootstrap=0))
+    assert good.quality["warnings"] == []

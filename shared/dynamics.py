@@ -134,6 +134,15 @@ class _Rhs:
         self.has_lin = bool(np.any(self.w_lin))
         self.has_quad = bool(np.any(self.w_quad))
 
+    def element_force(self, v: np.ndarray) -> np.ndarray:
+        """Drag of each element row at its velocity v (linear and v|v| terms)."""
+        if self.has_quad:
+            f = self.w_quad * v * np.abs(v)
+            if self.has_lin:
+                f += self.w_lin * v
+            return f
+        return self.w_lin * v
+
     def stage(self, p0, p1, p2, Mi, gr, Jg, JgT, Jr_rdot):
         """One stage in plain floats: (v_x, v_y, omega, pdot_x, pdot_y, pdot_theta).
 
@@ -146,28 +155,15 @@ class _Rhs:
         om = Mi[6] * q0 + Mi[7] * q1 + Mi[8] * q2
         v = Jg.dot((vx, vy, om))
         v += Jr_rdot
-        if self.has_quad:
-            f = self.w_quad * v * np.abs(v)
-            if self.has_lin:
-                f += self.w_lin * v
-        else:
-            f = self.w_lin * v
-        d0, d1, d2 = JgT.dot(f).tolist()
+        d0, d1, d2 = JgT.dot(self.element_force(v)).tolist()
         return vx, vy, om, om * p1 - d0, -om * p0 - d1, vy * p0 - vx * p1 - d2
 
     def __call__(self, theta, p, Minv, Mgr_rdot, Jg, JgT, Jr_rdot, f_ext=None):
         xi = Minv @ (p - Mgr_rdot)
         v = Jg @ xi + Jr_rdot
-        if self.has_quad:
-            f = self.w_quad * v * np.abs(v)
-            if self.has_lin:
-                f += self.w_lin * v
-        else:
-            f = self.w_lin * v
-        drag = JgT @ f
         vx, vy, om = xi.tolist()
         p0, p1, _ = p.tolist()
-        d0, d1, d2 = drag.tolist()
+        d0, d1, d2 = (JgT @ self.element_force(v)).tolist()
         pdot = np.array([om * p1 - d0, -om * p0 - d1, vy * p0 - vx * p1 - d2])
         if f_ext is not None:
             pdot = pdot + f_ext

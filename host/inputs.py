@@ -28,6 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import read_file
 
 
 @dataclass(frozen=True)
@@ -141,10 +142,7 @@ class ScriptSource:
     @classmethod
     def from_file(cls, path: str | Path) -> ScriptSource:
         src = str(path)
-        try:
-            lines = Path(path).read_text(encoding="utf-8").splitlines()
-        except OSError as exc:
-            raise FileFormatError(f"{src}: cannot read joystick script ({exc.strerror})") from None
+        lines = read_file(path, "joystick script").splitlines()
         body = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
         if not body or [c.strip() for c in body[0].split(",")] != ["t", "forward", "rotation"]:
             raise FileFormatError(

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text
+from amoebot.shared.fileio import atomic_write_text, read_file
 
 
 def read_table(
@@ -23,10 +23,7 @@ def read_table(
 ) -> tuple[dict[str, np.ndarray], list[str]]:
     """Columns of a numeric CSV as float arrays, and its comment lines (without '# ')."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"{p}: cannot read ({exc.strerror})") from None
+    text = read_file(p, "CSV table")
     comments, body = [], []
     for line in text.splitlines():
         if line.startswith("#"):

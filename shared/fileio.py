@@ -1,5 +1,5 @@
 """What every file reader and writer here needs: atomic writes, JSON-safe values, and
-JSON files read with errors that name the file.
+files (and JSON files) read with errors that name the file.
 
 A file is written to a temporary name in its own folder, flushed to disk and moved over
 the target with ``os.replace``, so a reader (or a crash) never sees half a file.
@@ -61,13 +61,26 @@ def jsonable(x: Any) -> Any:
     return x
 
 
+def read_file(path: str | Path, what: str, error: type[Exception] = FileFormatError,
+              binary: bool = False) -> Any:
+    """The file's text (UTF-8) or bytes; ``error`` naming the file and ``what`` it should
+    be when it cannot be read or is not text."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what} ({exc.strerror})") from None
+    if binary:
+        return raw
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a text file ({what}): byte {exc.start} is not UTF-8") from None
+
+
 def read_json_object(path: str | Path, what: str) -> dict[str, Any]:
     """A JSON file whose top level is an object; ``what`` names it in the errors."""
     src = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read {what} ({exc.strerror})") from None
+    text = read_file(path, what)
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_file
+from amoebot.shared.fileio import atomic_file, read_file
 
 FORMAT = "amoebot-pilot-log"
 VERSION = 1
@@ -288,10 +288,7 @@ def _check_record(src: str, lineno: int, rec: Any) -> None:
 def read_pilot_log(path: str | Path) -> PilotLog:
     """Read a pilot log; tolerant of a truncated last line (crash), strict otherwise."""
     src = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read pilot log ({exc.strerror})") from None
+    raw = read_file(path, "pilot log", binary=True)
     text = raw.decode("utf-8", errors="replace")
     lines = text.split("\n")
     complete = text.endswith("\n")

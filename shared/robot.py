@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import DescriptionError
+from amoebot.shared.fileio import read_file
 
 COEFF_NAMES = ("rho_m_x", "rho_m_y", "rho_l_x", "rho_l_y", "rho_q_x", "rho_q_y")
 COEFF_UNITS = ("kg/m", "kg/m", "N*s/m^2", "N*s/m^2", "N*s^2/m^3", "N*s^2/m^3")
@@ -388,10 +389,7 @@ def load_robot(path: str | Path | None = None) -> Robot:
     """Load and validate a robot description (default: the one shipped in the package)."""
     p = Path(path) if path is not None else default_robot_path()
     src = str(p)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DescriptionError(f"{src}: cannot read robot description ({exc.strerror})") from None
+    text = read_file(p, "robot description", DescriptionError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -26,6 +26,7 @@ import numpy as np
 
 from amoebot.shared.csvio import ColumnTable
 from amoebot.shared.errors import FileFormatError
+from amoebot.shared.fileio import read_file
 
 MAGIC = "# amoebot truth log v1"
 UNITS_LINE = "# units: t s, x m, y m, theta rad, a_L rad, a_R rad, D m, led 0/1"
@@ -131,10 +132,7 @@ def read_truth(path: str | Path) -> TruthLog:
     header, a missing column, a non-number, a NaN or time going backwards. A truncated last
     row (the writer was killed mid-line) is dropped."""
     src = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read truth log ({exc.strerror})") from None
+    text = read_file(path, "truth log")
     lines = text.split("\n")
     truncated_tail = not text.endswith("\n")
     if not lines or lines[0].strip() != MAGIC:

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import AmoebotError
+from amoebot.shared.fileio import read_file
 from amoebot.shared.robot import Robot
 
 FORMAT = "amoebot-primitive"
@@ -224,12 +225,7 @@ def parse_primitive(text: str, source: str = "<primitive>") -> Primitive:
 
 
 def load_primitive(path: str | Path) -> Primitive:
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise PrimitiveError(f"{p}: cannot read primitive file ({exc.strerror})") from None
-    return parse_primitive(text, str(p))
+    return parse_primitive(read_file(path, "primitive file", PrimitiveError), str(path))
 
 
 def example_primitive_path(name: str = "thesis_a_sweep") -> Path:

@@ -39,7 +39,7 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text, jsonable
+from amoebot.shared.fileio import atomic_write_text, jsonable, read_file
 from amoebot.sysid_rig.geometry import RigGeometry
 
 SESSION_FORMAT = "amoebot-rig-session"
@@ -126,10 +126,7 @@ class Trial:
 def read_trial(path: str | Path) -> Trial:
     """Parse one trial file; FileFormatError names the file and the field/line."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"{p}: cannot read trial ({exc.strerror})") from None
+    text = read_file(p, "trial")
     lines = text.split("\n")
     if not lines or lines[0].strip() != TRIAL_MAGIC:
         raise FileFormatError(

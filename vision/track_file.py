@@ -26,7 +26,7 @@ import numpy as np
 
 from amoebot.shared.csvio import ColumnTable
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_file, atomic_write_text
+from amoebot.shared.fileio import atomic_file, atomic_write_text, read_file
 
 MAGIC = "# amoebot track v1"
 COLUMNS = ("t", "x", "y", "theta", "frame", "det_x", "det_y", "det_theta",
@@ -65,10 +65,7 @@ def write_track(path: str | Path, columns: dict[str, Any], meta: dict[str, str])
 def read_track(path: str | Path) -> Track:
     """Read a track file; FileFormatError naming file, line and column on anything bad."""
     src = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"{src}: cannot read track file ({exc.strerror})") from None
+    text = read_file(path, "track file")
     lines = text.splitlines()
     if not lines or lines[0].strip() != MAGIC:
         raise FileFormatError(f"{src}: not an amoebot track file (first line must be "

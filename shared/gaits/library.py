@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_file, jsonable
+from amoebot.shared.fileio import atomic_file, jsonable, read_file
 from amoebot.shared.gaits import fourier, joystick
 from amoebot.shared.gaits.field import ControlField
 
@@ -210,10 +210,7 @@ def load_library(path: str | os.PathLike | None = None) -> GaitLibrary:
     """
     p = Path(path) if path is not None else default_library_path()
     src = str(p)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise _bad(src, f"cannot read gait library ({exc.strerror})") from None
+    raw = read_file(p, "gait library", binary=True)
     sha = hashlib.sha256(raw).hexdigest()
     try:
         npz = np.load(io.BytesIO(raw), allow_pickle=False)

@@ -17,7 +17,6 @@ over trials whose replicates re-estimate the lag and the ring; leave-trials-out 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -31,8 +30,9 @@ from amoebot.shared.robot import COEFF_NAMES, Coefficients, Robot
 from amoebot.sysid_rig.geometry import BODY_ROWS, CHANNELS, RigGeometry
 from amoebot.sysid_rig.mount import find_ring, still_segments
 from amoebot.sysid_rig.nuisance import MIN_GAIN, Nuisance, Sampling, initial_ring, refine
+from amoebot.sysid_rig.servo import first_order
 from amoebot.sysid_rig.session import Session, Trial
-from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, gram_blocks, parse_constraint
+from amoebot.sysid_rig.solve import MODEL_FREE, FitError, Problem, parse_constraint
 from amoebot.sysid_rig.uncertainty import trial_uncertainty, validate
 
 
@@ -138,15 +138,6 @@ def sensor_grid(trial: Trial) -> tuple[np.ndarray, np.ndarray, float]:
     if not dt > 0:
         raise FileFormatError(f"{trial.file}: trial {trial.index}: column t does not increase")
     return o, t_force, 1.0 / dt
-
-
-def first_order(u: np.ndarray, tau: float, fs: float) -> np.ndarray:
-    """u (n, k) sampled at fs through 1 / (1 + s tau), at rest at u[0]: exact for u linear
-    between samples (a servo following its command; a delay alone leaves 4 % in rho_m_y
-    for a 30 ms servo, docs/rig.md)."""
-    a = math.exp(-1.0 / (fs * tau))
-    c = fs * tau * (1 - a)
-    return signal.lfilter([1 - c, c - a], [1, -a], u, axis=0, zi=(c * u[0])[None, :])[0]
 
 
 def prepare_trial(trial: Trial, geometry: RigGeometry, opts: FitOptions, grid: np.ndarray,
@@ -273,7 +264,9 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
     # the shape only needs its measurement noise removed before differentiation; a higher
     # cut-off than the forces' keeps R(filtered shape) close to filtered R(shape)
     f_sh = opts.shape_cutoff_hz or float(min(50.0, 0.2 * fs))
-    prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh) for t in trials]
+    # at the given lag, if any: then these are the final trials (no second pass below)
+    prepared = [prepare_trial(t, geom, opts, grid, fs, f_sh, opts.lag_s or 0.0)
+                for t in trials]
     # Keep the part of the trials where the fin moves, with margins for the filters' tails
     # and the mount's ring: outside it R = 0 and the forces hold noise only.
     act = np.max([np.abs(p.rd).max(1) for p in prepared], axis=0)
@@ -326,21 +319,23 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
                        f"(std {level:.2g} N): check the load cell's connection and which of "
                        "its channels are thrust and lateral (session.json rig)")
 
-    def residual(blocks: list[tuple[np.ndarray, np.ndarray]]) -> float:
-        H, g, c, scale = gram_blocks(blocks, prob)
-        x = prob.solve_gram(H.sum(0), g.sum(0), scale)[prob.idx]
-        return float(c.sum() - 2 * g.sum(0) @ x + x @ H.sum(0) @ x)
-
     def search_lag(f_c: float, Rs: list[np.ndarray], obs_: list[np.ndarray]) -> float:
         """Force-vs-shape clock offset (s) minimising the residual (cheap approximation:
-        the low-passed force is shifted, which is smooth enough to interpolate)."""
-        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win] for R in Rs]
+        the low-passed force is shifted, which is smooth enough to interpolate). Only the
+        observations move, so the regressor's Gram matrix is formed once."""
+        Rf = [lowpass(R, f_c, fs, opts.order)[idx][win].reshape(-1, 6) for R in Rs]
         Ofull = [lowpass(o, f_c, fs, opts.order) for o in obs_]
+        Af = [prob.reduce(R, np.zeros(len(R)))[0] for R in Rf]
+        held = [R[:, prob.fixed_idx] @ prob.fixed[prob.fixed_idx] for R in Rf]
+        H = sum(A.T @ A for A in Af)
+        scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
 
         def cost(shift: float) -> float:
-            blocks = [(R.reshape(-1, 6), shifted(o, idx[win], shift).reshape(-1))
-                      for R, o in zip(Rf, Ofull, strict=True)]
-            return residual(blocks)
+            ys = [shifted(o, idx[win], shift).reshape(-1) - h
+                  for o, h in zip(Ofull, held, strict=True)]
+            g = sum(A.T @ y for A, y in zip(Af, ys, strict=True))
+            x = prob.solve_gram(H, g, scale)[prob.idx]
+            return float(sum(y @ y for y in ys) - 2 * g @ x + x @ H @ x)
 
         q = max(1, int(round(0.005 * fs)))
         lim = max_lag - 1
@@ -418,7 +413,7 @@ def fit_session(session: Session, robot: Robot, opts: FitOptions | None = None,
         theta = _drop_weak_ring(refine(theta, R0, o0, sm, lag0, prob).theta)
         del R0
         lap("align")
-    if theta.lag_s != 0.0 or opts.servo_tau_s > 0:
+    if opts.lag_s is None:  # again at the lag (and servo time constant) found
         prepared = [cropped(prepare_trial(t, geom, opts, full_grid, fs, f_sh, theta.lag_s))
                     for t in trials]
         lap("preprocess")

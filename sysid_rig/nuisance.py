@@ -171,11 +171,16 @@ def _solve_rho(prob: Problem, A: list[np.ndarray], O: list[np.ndarray]) -> np.nd
     return prob.solve_gram(H.sum(0), g.sum(0), scale)
 
 
-def linearise(theta: Nuisance, Rs: list[np.ndarray], Os: list[np.ndarray], sm: Sampling,
+def fit_rows(Os: list[np.ndarray], sm: Sampling) -> list[np.ndarray]:
+    """Observations (n, nr) per trial -> their fit rows (m * nr,): they do not depend on
+    theta, so a caller makes them once."""
+    return [sm(o).reshape(-1) for o in Os]
+
+
+def linearise(theta: Nuisance, Rs: list[np.ndarray], O: list[np.ndarray], sm: Sampling,
               lag_ref: float, prob: Problem) -> Linearised:
-    """The coefficients at theta and the linearisation around them."""
+    """The coefficients at theta and the linearisation around them (O: fit rows)."""
     A, dA = _columns(theta, Rs, sm, lag_ref)
-    O = [sm(o).reshape(-1) for o in Os]
     rho = _solve_rho(prob, A, O)
     names = theta.names()
     J = _jacobian(theta, names, Rs, dA, rho, sm)
@@ -188,7 +193,8 @@ def refine(theta: Nuisance, Rs: list[np.ndarray], Os: list[np.ndarray], sm: Samp
 
     Rs: per-trial full-rate regressor (n, nr, 6) at lag_ref; Os: observations (n, nr).
     """
-    lin = linearise(theta, Rs, Os, sm, lag_ref, prob)
+    O = fit_rows(Os, sm)
+    lin = linearise(theta, Rs, O, sm, lag_ref, prob)
     for it in range(1, max_iter + 1):
         if not lin.names:
             return lin
@@ -196,7 +202,7 @@ def refine(theta: Nuisance, Rs: list[np.ndarray], Os: list[np.ndarray], sm: Samp
         H, g, _, scale = gram_blocks(lin.blocks(), prob)
         _, d = prob.solve_augmented(H.sum(0), g.sum(0), scale, len(names))
         new = lin.theta.step(names, d)
-        lin = linearise(new, Rs, Os, sm, lag_ref, prob)
+        lin = linearise(new, Rs, O, sm, lag_ref, prob)
         lin.iterations = it
         if _converged(names, d, new):
             break
@@ -221,7 +227,8 @@ def initial_ring(still: Mount | None, Rs: list[np.ndarray], Os: list[np.ndarray]
     servo's tail hides it there (the fit then came back with rho_m_x +89 %). None when no
     candidate removes ``min_removed`` of the residual.
     """
-    lin = linearise(Nuisance(lag_ref, None, fit_lag=False), Rs, Os, sm, lag_ref, prob)
+    lin = linearise(Nuisance(lag_ref, None, fit_lag=False), Rs, fit_rows(Os, sm), sm,
+                    lag_ref, prob)
     e = np.concatenate([O - A @ lin.rho for O, A in zip(lin.O, lin.A, strict=True)])
     ee = float(e @ e)
     # The low-pass commutes with the mount's filter, so the candidates filter the low-passed

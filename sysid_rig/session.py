@@ -39,7 +39,7 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text, jsonable, read_file
+from amoebot.shared.fileio import atomic_write_text, jsonable, read_file, read_json_object
 from amoebot.sysid_rig.geometry import RigGeometry
 
 SESSION_FORMAT = "amoebot-rig-session"
@@ -243,14 +243,7 @@ def read_session_meta(directory: str | Path) -> dict[str, Any]:
     p = d / "session.json"
     if not d.is_dir():
         raise FileFormatError(f"{d}: session directory does not exist")
-    try:
-        meta = json.loads(p.read_text(encoding="utf-8"))
-    except OSError:
-        raise FileFormatError(f"{p}: missing session metadata file") from None
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"{p}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-    if not isinstance(meta, dict):
-        raise FileFormatError(f"{p}: top level must be an object")
+    meta = read_json_object(p, "session metadata")
     if meta.get("format") != SESSION_FORMAT:
         raise FileFormatError(
             f"{p}: format must be {SESSION_FORMAT!r}, got {meta.get('format')!r}"

@@ -23,13 +23,14 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from amoebot.shared.hydro import AmoebotModel
 from amoebot.shared.robot import Coefficients, Robot
 from amoebot.sysid_rig.geometry import RigGeometry
 from amoebot.sysid_rig.loadcell import FLAG_OK, FTBlock, LoadCell
+from amoebot.sysid_rig.mount import Mount
 from amoebot.sysid_rig.primitives import Primitive, ShapePath
+from amoebot.sysid_rig.servo import first_order_servo
 
 ShapeFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
@@ -125,35 +126,6 @@ class _Segment:
     ft: np.ndarray  # (m, 6) sensor-frame contribution from sample k0 on
 
 
-def first_order_servo(fn: ShapeFn, tau: float, t0: float, t1: float,
-                      dt: float = 1e-4) -> ShapeFn:
-    """The shape of a servo following fn through 1 / (1 + s tau), at rest at fn(t0) before
-    t0 and held at fn's response after t1. y' = (u - y) / tau and y'' = (u' - y') / tau
-    come from the ODE itself, y from its exact solution for u linear across each dt."""
-    tf = np.arange(t0, t1 + dt, dt)
-    u, ud, _ = fn(tf)
-    a = math.exp(-dt / tau)
-    # exact for a piecewise-linear input: y_n = a y_{n-1} + (1 - c) u_n + (c - a) u_{n-1}
-    c = tau / dt * (1 - a)
-    y = signal.lfilter([1 - c, c - a], [1, -a], u, axis=0, zi=(c * u[0])[None, :])[0]
-    yd = (u - y) / tau
-    ydd = (ud - yd) / tau
-
-    def g(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float)
-        r, rd, rdd = fn(t)
-        ins = (t >= tf[0]) & (t <= tf[-1])
-        for out, src in ((r, y), (rd, yd), (rdd, ydd)):
-            for k in range(out.shape[1]):
-                out[ins, k] = np.interp(t[ins], tf, src[:, k])
-        after = t > tf[-1]
-        if after.any():
-            r[after], rd[after], rdd[after] = y[-1], 0.0, 0.0
-        return r, rd, rdd
-
-    return g
-
-
 class SimBench:
     """The fin, its servo and its load cell on a fixed base, sampled at ``rate_hz``."""
 
@@ -177,8 +149,8 @@ class SimBench:
         self.drift_phase = self.rng.uniform(0, 2 * np.pi, 6)
         self.segments: list[_Segment] = []
         self.lock = threading.Lock()
-        w = 2 * np.pi * sensor.resonance_hz
-        self._res = signal.bilinear([w * w], [1.0, 2 * sensor.resonance_zeta * w, w * w], rate_hz)
+        # the mount's ring, the same second-order filter the fit models (mount.py)
+        self._mount = Mount(sensor.resonance_hz, sensor.resonance_zeta, sensor.resonance_gain)
         # the shape the fin actually has: (t_clock_start, fn(local t)); starts at rest at r0
         if r0 is None:
             r0 = robot.r_min + 0.5 * (robot.r_max - robot.r_min)
@@ -206,9 +178,7 @@ class SimBench:
         f_body = _true_force(self.model, r, rd, rdd)
         f = self.geometry.body_to_sensor(f_body)
         if self.sensor.resonance_gain > 0:
-            b, a = self._res
-            y = signal.lfilter(b, a, f, axis=0)
-            f = f + self.sensor.resonance_gain * (y - f)
+            f = self._mount.filter(f, self.rate_hz)
         with self.lock:
             self.segments.append(_Segment(k0, f))
             self._motion = (t0 + lag, fn)

@@ -9,7 +9,7 @@ import sys
 
 import click
 
-from amoebot.shared.clikit import robot_from_context
+from amoebot.shared.clikit import robot_address, robot_from_context
 from amoebot.shared.errors import AmoebotError
 
 
@@ -157,7 +157,7 @@ def pilot(use_sim, robot_addr, gaits_path, log_path, input_kind, script_path, du
     from amoebot.host.pilot import PilotLoop
     from amoebot.host.session import console_loop, default_log_path
     from amoebot.shared import protocol as proto
-    from amoebot.shared.gaits.library import default_library_path, load_library
+    from amoebot.shared.gaits.library import load_library
     from amoebot.shared.pilot_log import PilotLogWriter
 
     robot = robot_from_context()
@@ -166,7 +166,7 @@ def pilot(use_sim, robot_addr, gaits_path, log_path, input_kind, script_path, du
     if input_kind == "script" and not script_path:
         raise UsageError("--input script needs --script FILE (t,forward,rotation)")
     lib = load_library(gaits_path)
-    port = int(proto.spec()["transport"]["udp_port"])
+    port = proto.UDP_PORT
     srv = None
     if use_sim:
         from amoebot.host.server import RealtimeServer
@@ -181,14 +181,11 @@ def pilot(use_sim, robot_addr, gaits_path, log_path, input_kind, script_path, du
         srv.start()
         host, port = "127.0.0.1", srv.udp_port
     else:
-        host = robot_addr
-        if ":" in robot_addr:
-            host, p = robot_addr.rsplit(":", 1)
-            port = int(p)
+        host, port = robot_address(robot_addr)
     log_path = log_path or default_log_path()
     clock = RealClock()
     log = PilotLogWriter(log_path, robot=robot.source,
-                         gaits=str(gaits_path or default_library_path()), clock=clock.now)
+                         gaits=str(lib.path), clock=clock.now)
     keyboard = KeyboardSource()
     if script_path:
         source = ScriptSource.from_file(script_path)
@@ -290,12 +287,8 @@ def mission(kind, use_sim, robot_addr, pose_port, take_over, gaits_path, log_pat
         from amoebot.host.mission import run_mission_live
         from amoebot.host.posefeed import PoseFeed
         from amoebot.host.tank import parse_tank
-        from amoebot.shared import protocol as proto
 
-        host, port = robot_addr, int(proto.spec()["transport"]["udp_port"])
-        if ":" in robot_addr:
-            host, p = robot_addr.rsplit(":", 1)
-            port = int(p)
+        host, port = robot_address(robot_addr)
         feed = PoseFeed(pose_port)
         _sigterm_as_interrupt()
         try:

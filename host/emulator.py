@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from amoebot.firmware.sitl import PORT_LEGACY, PORT_UDP
 from amoebot.host.faults import FaultSpec, VirtualNetwork
 from amoebot.host.plant import ActuatorPlant, Battery
 from amoebot.host.swimmer import ExactSwimmer, FreeSwimmer, JacobianTable
@@ -33,8 +34,6 @@ from amoebot.shared.errors import AmoebotError
 from amoebot.shared.hydro import AmoebotModel
 from amoebot.shared.robot import Robot
 from amoebot.shared.truth_log import TruthLogWriter
-
-PORT_UDP, PORT_LEGACY = 0, 1
 
 
 class EmulatorError(AmoebotError):
@@ -156,7 +155,7 @@ class Emulator:
                 if self._brownout_active:
                     continue   # the board is off: the datagram is lost
                 self.core.deliver(PORT_UDP, data, self.t, peer)
-        self._drain()
+        # replies go out with the tick's own drain in step(), at the same time and order
 
     # -- faults -------------------------------------------------------------------------
     def _apply_faults(self) -> None:

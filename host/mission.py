@@ -314,7 +314,7 @@ def run_mission(kind: str, emu: Emulator, robot, gaits_path: str | None, log_pat
     tank = (emu.tank.W, emu.tank.H)
     wps = course(kind, tank, scale) if waypoints is None else np.asarray(waypoints, float)
     sim = LockstepSim(emu)
-    log = sim.log(log_path, robot.source, str(gaits_path) if gaits_path else "default")
+    log = sim.log(log_path, robot.source, str(lib.path))
     log.note(f"mission {kind}: waypoints {np.round(wps, 3).tolist()} m, reach {reach_m} m")
     link = sim.link(log, nonce=0xA0EB07 + emu.seed)
     wp_pilot = WaypointPilot(lib, wps, lambda: emu.pose, reach_m)
@@ -343,14 +343,13 @@ def run_mission_live(kind: str, robot, host: str, port: int, feed, tank_m: tuple
     (a `PoseFeed`: a tracker's live output). Same pilot, loop and logs as in the emulator."""
     from amoebot.host.clock import RealClock
     from amoebot.host.link import RobotLink, UdpTransport
-    from amoebot.shared.gaits.library import default_library_path
     from amoebot.shared.pilot_log import PilotLogWriter
 
     lib = load_library(gaits_path)
     wps = course(kind, tank_m, scale) if waypoints is None else np.asarray(waypoints, float)
     clock = RealClock()
     log = PilotLogWriter(log_path, robot=robot.source,
-                         gaits=str(gaits_path or default_library_path()), clock=clock.now)
+                         gaits=str(lib.path), clock=clock.now)
     log.note(f"mission {kind} (live pose feed on UDP {feed.port}): waypoints "
              f"{np.round(wps, 3).tolist()} m, reach {reach_m} m")
     link = RobotLink(UdpTransport(host, port), clock.now, log=log)

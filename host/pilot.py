@@ -126,8 +126,10 @@ class PilotLoop:
         f, w = stick.forward, stick.rotation
         if self.log is not None and (f, w) != self._last_stick:
             self.log.joystick(f, w)   # changes only: 10 Hz of identical samples says nothing
+        # the Voronoi lookup (~0.1 ms) only when the stick moved: select has no state
+        gait = self.status_.gait if (f, w) == self._last_stick \
+            else str(self.library.select(f, w))
         self._last_stick = (f, w)
-        gait = str(self.library.select(f, w))
         st = self.status_
         if gait != st.gait:
             st.gait = gait

@@ -75,7 +75,7 @@ class RealtimeServer:
         self.emu = emu
         self.speed = float(speed)
         self.say = say
-        port = int(proto.spec()["transport"]["udp_port"]) if udp_port is None else udp_port
+        port = proto.UDP_PORT if udp_port is None else udp_port
         self.udp = _bind_udp(port)
         self.udp_port = self.udp.getsockname()[1]
         self.tcp = bind_legacy_tcp(legacy_port, say) if legacy_port is not None else None

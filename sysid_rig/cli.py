@@ -14,7 +14,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from amoebot.shared.clikit import robot_from_context
+from amoebot.shared.clikit import robot_address, robot_from_context
 from amoebot.shared.errors import AmoebotError
 from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS, Coefficients
 from amoebot.sysid_rig.geometry import CHANNELS, RigGeometry
@@ -219,17 +219,11 @@ def record(primitive, trials, out, loadcell, robot_addr, sim, fast, coeffs_file,
 
 def _record_on_robot(out, prim, lc, robot_addr, robot, geom, trials, resume) -> None:
     from amoebot.host.link import RobotLink, UdpTransport
-    from amoebot.shared import protocol as proto
     from amoebot.sysid_rig.linkfin import LinkFin
     from amoebot.sysid_rig.record import record_session
     from amoebot.sysid_rig.simrig import WallClock
 
-    host, port = robot_addr, int(proto.spec()["transport"]["udp_port"])
-    if ":" in robot_addr:
-        host, p = robot_addr.rsplit(":", 1)
-        if not p.isdigit():
-            raise click.BadParameter(f"--robot {robot_addr!r}: the port must be a number")
-        port = int(p)
+    host, port = robot_address(robot_addr)
     clock = WallClock()
     fin = LinkFin(RobotLink(UdpTransport(host, port), clock.now), clock, robot,
                   f"{host}:{port}")

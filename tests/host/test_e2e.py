@@ -192,6 +192,13 @@ def test_waypoint_mission_completes(robot, table, tmp_path):
     assert (tmp_path / "m.png").stat().st_size > 1000
     assert read_truth(tmp_path / "t.csv").n > 100
     assert "COMPLETED" in res.report()
+    # the log names and hashes the library actually flown (the shipped one here)
+    from amoebot.shared.gaits.library import default_library_path
+    from amoebot.shared.pilot_log import read_pilot_log
+
+    head = read_pilot_log(tmp_path / "m.jsonl").header
+    assert head["gaits"] == str(default_library_path())
+    assert head["gaits_sha256"] is not None and len(head["gaits_sha256"]) == 64
 
 
 def test_figure_eight_completes(robot, table, tmp_path):

@@ -26,9 +26,8 @@ import numpy as np
 from amoebot import __version__
 from amoebot.demo_report import Report, table
 from amoebot.shared.errors import AmoebotError
-from amoebot.shared.fileio import atomic_write_text, jsonable
-
-COEFFS = ("rho_m_x", "rho_m_y", "rho_l_x", "rho_l_y", "rho_q_x", "rho_q_y")
+from amoebot.shared.fileio import read_json_object, write_json
+from amoebot.shared.robot import COEFF_NAMES
 
 
 class StageError(AmoebotError):
@@ -94,11 +93,11 @@ def _primitive() -> Path:
     return Path(str(files.joinpath("primitives/thesis_a_sweep.toml")))
 
 
-def _read_json(path: Path, stage: str) -> Any:
+def _read_json(path: Path, stage: str) -> dict[str, Any]:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise StageError(f"demo stage '{stage}': cannot read {path}: {exc}") from None
+        return read_json_object(path, f"the output of stage '{stage}'")
+    except AmoebotError as exc:
+        raise StageError(f"demo stage '{stage}': {exc}") from None
 
 
 # -- stages -------------------------------------------------------------------------------
@@ -127,7 +126,7 @@ def stage_rig(demo: Demo) -> None:
 
     truth = load_robot(demo.robot_file).coeffs("mass_quadratic").as_dict()
     rows = {}
-    for name in COEFFS:
+    for name in COEFF_NAMES:
         c = fitted["coefficients"][name]
         lo, hi = c.get("ci95", [math.nan, math.nan])
         rows[name] = {
@@ -378,4 +377,4 @@ def demo(ctx: click.Context, out_dir: str, quick: bool, seed: int) -> None:
 def _write_summary(d: Demo) -> None:
     doc = {"format": "amoebot-demo-summary", "version": 1,
            "software": f"amoebot {__version__}", **d.summary}
-    atomic_write_text(d.out / "summary.json", json.dumps(jsonable(doc), indent=2) + "\n")
+    write_json(d.out / "summary.json", doc, indent=2)

@@ -15,7 +15,6 @@ Units (SI, exact strings): rho_m_* in ``kg/m``, rho_l_* in ``N*s/m^2``, rho_q_* 
 
 from __future__ import annotations
 
-import json
 import math
 from datetime import UTC, datetime
 from pathlib import Path
@@ -25,7 +24,7 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text, jsonable, read_json_object
+from amoebot.shared.fileio import read_json_object, write_json
 from amoebot.shared.robot import COEFF_NAMES, COEFF_UNITS, Coefficients
 
 FORMAT = "amoebot-coefficients"
@@ -90,7 +89,7 @@ def write_coefficients(
         "created": meta.pop("created", datetime.now(UTC).isoformat(timespec="seconds")),
     }
     doc.update(meta)
-    return atomic_write_text(path, json.dumps(jsonable(doc), indent=2) + "\n")
+    return write_json(path, doc, indent=2)
 
 
 def _number(src: str, field: str, x: Any, unit: str, *, allow_none: bool = False) -> Any:

@@ -61,6 +61,11 @@ def jsonable(x: Any) -> Any:
     return x
 
 
+def write_json(path: str | Path, obj: Any, indent: int = 1) -> Path:
+    """``obj`` as JSON (numpy values and non-finite floats converted), written atomically."""
+    return atomic_write_text(path, json.dumps(jsonable(obj), indent=indent) + "\n")
+
+
 def read_file(path: str | Path, what: str, error: type[Exception] = FileFormatError,
               binary: bool = False) -> Any:
     """The file's text (UTF-8) or bytes; ``error`` naming the file and ``what`` it should

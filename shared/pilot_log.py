@@ -13,6 +13,7 @@ readable; the reader tolerates a truncated last line and is strict about anythin
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -190,7 +191,9 @@ class PilotLog:
         return {"t": self._arr("gait", "t"), "wall": self._arr("gait", "wall"),
                 "gait": [r["gait"] for r in self.of("gait")]}
 
-    @property
+    # window and telemetry are scanned once (a long log has ~10^5 of them; sync, validate
+    # and the plots ask several times); the records of a read log do not change
+    @functools.cached_property
     def window(self) -> dict[str, Any]:
         recs = self.of("window")
         shapes = [np.asarray(r["shapes"], dtype=float).reshape(-1, 3) for r in recs]
@@ -203,7 +206,7 @@ class PilotLog:
         out["shapes_array"] = np.stack(shapes) if len(n) == 1 else None
         return out
 
-    @property
+    @functools.cached_property
     def telemetry(self) -> dict[str, Any]:
         recs = self.of("telemetry")
         out: dict[str, Any] = {k: self._arr("telemetry", k)

@@ -39,7 +39,12 @@ import numpy as np
 
 from amoebot import __version__
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text, jsonable, read_file, read_json_object
+from amoebot.shared.fileio import (
+    jsonable,
+    read_file,
+    read_json_object,
+    write_json,
+)
 from amoebot.sysid_rig.geometry import RigGeometry
 
 SESSION_FORMAT = "amoebot-rig-session"
@@ -235,7 +240,7 @@ def new_session_meta(
 def write_session_meta(directory: str | Path, meta: dict[str, Any]) -> None:
     d = Path(directory)
     meta["updated"] = now_iso()
-    atomic_write_text(d / "session.json", json.dumps(jsonable(meta), indent=2) + "\n")
+    write_json(d / "session.json", meta, indent=2)
 
 
 def read_session_meta(directory: str | Path) -> dict[str, Any]:

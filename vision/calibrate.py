@@ -30,10 +30,10 @@ import cv2
 import numpy as np
 
 from amoebot.shared.errors import AmoebotError, FileFormatError
-from amoebot.shared.fileio import read_json_object
+from amoebot.shared.fileio import read_json_object, write_json
 from amoebot.vision.camera import undistort_pixels
 from amoebot.vision.detect import MarkerDetector
-from amoebot.vision.markers import TankMarkers, aruco_dictionary, write_json_atomic
+from amoebot.vision.markers import TankMarkers, aruco_dictionary
 from amoebot.vision.video import VideoReader, is_image
 
 FORMAT = "amoebot-vision-calibration"
@@ -86,7 +86,7 @@ class Calibration:
                 "markers": self.layout.to_json(), **self.meta}
 
     def save(self, path: str | Path) -> None:
-        write_json_atomic(path, self.to_json())
+        write_json(path, self.to_json())
 
 
 def load_calibration(path: str | Path) -> Calibration:

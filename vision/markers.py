@@ -21,7 +21,6 @@ to the robot's front (+x body); ``offset`` is the marker centre in the body fram
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -32,7 +31,7 @@ import cv2
 import numpy as np
 
 from amoebot.shared.errors import FileFormatError
-from amoebot.shared.fileio import atomic_write_text, jsonable, read_json_object
+from amoebot.shared.fileio import read_json_object, write_json
 
 FORMAT = "amoebot-tank-markers"
 VERSION = 1
@@ -106,12 +105,7 @@ class TankMarkers:
         }
 
     def save(self, path: str | Path) -> None:
-        write_json_atomic(path, self.to_json())
-
-
-def write_json_atomic(path: str | Path, obj: Any) -> None:
-    """JSON (numpy values converted) written atomically (shared/fileio.py)."""
-    atomic_write_text(path, json.dumps(jsonable(obj), indent=1) + "\n")
+        write_json(path, self.to_json())
 
 
 def _num(src: str, where: str, v: Any, unit: str, positive: bool = False) -> float:

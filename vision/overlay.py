@@ -102,8 +102,7 @@ def write_overlay(video: str, track: Any, log: Any, cal: Any, sync: Any, out: st
                         col = colours.get(gaits[i], (128, 128, 128))
                         cv2.line(trail, p0, p1, col, thick, cv2.LINE_AA)
                         cv2.line(mask, p0, p1, 255, thick, cv2.LINE_AA)
-                    m = mask > 0
-                    frame[m] = trail[m]
+                    cv2.copyTo(trail, mask, frame)  # in place: no full-frame boolean copy
                     c = tuple(np.round(uv[i]).astype(int))
                     cv2.arrowedLine(frame, c, tuple(np.round(head[i]).astype(int)),
                                     (255, 255, 255), thick, cv2.LINE_AA, tipLength=0.3)

@@ -23,9 +23,10 @@ import cv2
 import numpy as np
 
 from amoebot.shared.errors import AmoebotError, FileFormatError
+from amoebot.shared.fileio import write_json
 from amoebot.shared.robot import Robot
 from amoebot.vision.camera import Camera, distortion_maps
-from amoebot.vision.markers import TankMarkers, aruco_dictionary, marker_image, write_json_atomic
+from amoebot.vision.markers import TankMarkers, aruco_dictionary, marker_image
 from amoebot.vision.outline_draw import outline, to_world
 
 WATER_BGR = (140, 105, 60)
@@ -264,7 +265,7 @@ def render_video(truth: Any, out: str | Path, robot: Robot, layout: TankMarkers,
             "t_first": float(t_frames[0]), "camera": cam.to_json(),
             "glare_frames": np.flatnonzero(glare).tolist(), "occlusions": opts.occlusions,
             "markers": layout.to_json()}
-    write_json_atomic(out + ".render.json", meta)
+    write_json(out + ".render.json", meta)
     return meta
 
 

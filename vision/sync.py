@@ -22,22 +22,18 @@ cross-correlation how much the best peak stands out).
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from typing import Any
 
 import cv2
 import numpy as np
 
+from amoebot.shared import protocol as proto
 from amoebot.shared.errors import AmoebotError, FileFormatError
-from amoebot.shared.fileio import read_json_object
-from amoebot.vision.markers import write_json_atomic
+from amoebot.shared.fileio import read_json_object, write_json
 
 FORMAT = "amoebot-vision-sync"
 VERSION = 1
-FALLBACK_BITS = (1, 0, 1, 1, 0, 0, 1, 1, 1, 0, 0, 0, 1, 0, 1, 1)
-FALLBACK_PERIOD_S = 0.1
 
 
 class SyncError(AmoebotError):
@@ -46,12 +42,7 @@ class SyncError(AmoebotError):
 
 def led_pattern() -> tuple[np.ndarray, float]:
     """(bits, bit_period_s) of the firmware's sync flash, from shared/protocol.toml."""
-    try:
-        text = resources.files("amoebot.shared").joinpath("protocol.toml").read_text("utf-8")
-        spec = tomllib.loads(text)["led_sync"]
-        return np.asarray(spec["bits"], dtype=float), float(spec["bit_period_s"])
-    except (FileNotFoundError, KeyError, tomllib.TOMLDecodeError):
-        return np.asarray(FALLBACK_BITS, dtype=float), FALLBACK_PERIOD_S
+    return np.asarray(proto.LED_SYNC_BITS, dtype=float), float(proto.LED_SYNC_BIT_PERIOD_S)
 
 
 @dataclass
@@ -76,7 +67,7 @@ class SyncResult:
                 "confidence": self.confidence, **self.detail}
 
     def save(self, path: str) -> None:
-        write_json_atomic(path, self.to_json())
+        write_json(path, self.to_json())
 
     def summary(self) -> str:
         return (f"sync by {self.method}: t_log = {self.offset_s:+.4f} s + "

@@ -22,6 +22,7 @@ import numpy as np
 
 from amoebot.shared.errors import AmoebotError
 from amoebot.shared.fileio import atomic_file, atomic_write_text
+from amoebot.shared.gaits import se2
 from amoebot.vision.kalman import wrap
 from amoebot.vision.logtime import gait_segments
 
@@ -53,10 +54,7 @@ def body_displacement(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     """(..., 3) poses -> displacement of p1 in the body frame of p0 (m, m, rad): the
     group difference g0^-1 g1 on SE(2), the frame in which the thesis states per-cycle
     displacement (g-dot = R(theta) xi, 4.1-4.4)."""
-    d = p1[..., :2] - p0[..., :2]
-    c, s = np.cos(p0[..., 2]), np.sin(p0[..., 2])
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1],
-                     p1[..., 2] - p0[..., 2]], axis=-1)
+    return se2.compose(se2.inverse(p0), p1)
 
 
 def cycles(log: Any, library: Any, track_t_log: np.ndarray, track_pose: np.ndarray,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import click
@@ -13,6 +12,7 @@ from rich.table import Table
 
 from amoebot.shared.clikit import robot_from_context
 from amoebot.shared.errors import AmoebotError, FileFormatError
+from amoebot.shared.fileio import jsonable
 from amoebot.shared.gaits.library import load_library, save_library
 
 LIB_ARG = click.argument("library", required=False, type=click.Path(dir_okay=False))
@@ -123,14 +123,6 @@ def _rows(lib) -> list[dict]:
     return rows
 
 
-def _json_safe(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    return x
-
-
 @gaits.command()
 @LIB_ARG
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list instead of a table.")
@@ -142,7 +134,7 @@ def show(library: str | None, as_json: bool) -> None:
     lib = load_library(library)
     rows = _rows(lib)
     if as_json:
-        click.echo(json.dumps([_json_safe(r) for r in rows], indent=1))
+        click.echo(json.dumps(jsonable(rows), indent=1))
         return
     b = lib.meta.get("build", {})
     t = Table(title=f"{lib.path}\nbuilt: {b.get('method')}"

@@ -57,11 +57,10 @@ def file_sha256(path: str | Path) -> str | None:
         return None
 
 
-_WALL_KEYS = ("wall", "started_wall")
-
-
 def _clean(v: Any) -> Any:
-    """numpy scalars/arrays -> plain JSON values (floats rounded to 9 significant digits)."""
+    """numpy scalars/arrays -> plain JSON values, floats rounded to 7 decimal places: 0.1 µs,
+    0.1 µrad, 0.1 µm, below the wire's LSB, and a 1.8e9 s wall stamp keeps its microsecond
+    (significant digits would not)."""
     if isinstance(v, np.ndarray):
         if v.dtype.kind == "f":   # whole arrays at once: rounding per element is slow
             a = np.round(v.astype(float), 7)   # 0.1 µrad, 0.1 µm: below the wire LSB
@@ -75,7 +74,7 @@ def _clean(v: Any) -> Any:
         return int(v) if not isinstance(v, bool) else v
     if isinstance(v, float | np.floating):
         f = float(v)
-        return float(f"{f:.9g}") if math.isfinite(f) else None
+        return round(f, 7) if math.isfinite(f) else None
     return v
 
 
@@ -111,11 +110,7 @@ class PilotLogWriter:
         return self._clock() - self._t0
 
     def _write_line(self, obj: dict[str, Any]) -> None:
-        # wall-clock stamps are ~1.8e9 s: 9 significant digits would keep only 10 s, so
-        # they are rounded to the microsecond instead
-        clean = {k: (round(float(v), 6) if k in _WALL_KEYS and v is not None else _clean(v))
-                 for k, v in obj.items()}
-        data = (json.dumps(clean, separators=(",", ":")) + "\n").encode()
+        data = (json.dumps(_clean(obj), separators=(",", ":")) + "\n").encode()
         with self._lock:
             if self._fd < 0:
                 return  # closed: late records from a stopping thread are dropped

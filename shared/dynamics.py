@@ -100,13 +100,6 @@ def rotation(theta):
     return np.array([[c, -s], [s, c]])
 
 
-def _active_rows(model: AmoebotModel) -> np.ndarray:
-    """Element-velocity rows (2 per element) that feel any drag: with the thesis'
-    coefficients only the lateral ones do, which halves the work of every stage."""
-    w = np.tile(model.rho[2:4], len(model.ell)) + np.tile(model.rho[4:6], len(model.ell))
-    return np.flatnonzero(w != 0)
-
-
 def _block(model: AmoebotModel, r, rdot, rows: np.ndarray):
     """Everything the RK stages need at shapes r (n, 3), computed in one vectorised pass.
 
@@ -127,10 +120,14 @@ def _block(model: AmoebotModel, r, rdot, rows: np.ndarray):
 class _Rhs:
     """Right-hand side of (g, p) for one precomputed shape sample."""
 
-    def __init__(self, model: AmoebotModel, rows: np.ndarray) -> None:
+    def __init__(self, model: AmoebotModel) -> None:
         ell = np.repeat(model.ell, 2)
-        self.w_lin = (ell * np.tile(model.rho[2:4], len(model.ell)))[rows]
-        self.w_quad = (ell * np.tile(model.rho[4:6], len(model.ell)))[rows]
+        w_lin = ell * np.tile(model.rho[2:4], len(model.ell))
+        w_quad = ell * np.tile(model.rho[4:6], len(model.ell))
+        # element-velocity rows (2 per element) that feel any drag: with the thesis'
+        # coefficients only the lateral ones do, which halves the work of every stage
+        self.rows = np.flatnonzero((w_lin != 0) | (w_quad != 0))
+        self.w_lin, self.w_quad = w_lin[self.rows], w_quad[self.rows]
         self.has_lin = bool(np.any(self.w_lin))
         self.has_quad = bool(np.any(self.w_quad))
 
@@ -195,8 +192,8 @@ def simulate_free(
     if n < 1:
         raise ValueError(f"simulate_free: t_end ({t_end} s) must exceed the start ({t0} s)")
     ts = t0 + dt * np.arange(n + 1)
-    rows = _active_rows(model)
-    rhs = _Rhs(model, rows)
+    rhs = _Rhs(model)
+    rows = rhs.rows
 
     r0, rd0, _ = traj(np.array([t0]))
     M0 = model.mass_matrix(r0)[0]
@@ -277,8 +274,8 @@ class FreeSwimmer:
         M0 = model.mass_matrix(r0)
         self.p = M0[:3, 3:] @ rdot0
         self.xi = np.zeros(3)
-        self._rows = _active_rows(model)
-        self._rhs = _Rhs(model, self._rows)
+        self._rhs = _Rhs(model)
+        self._rows = self._rhs.rows
 
     def step(self, dt: float, r0, rdot0, r1, rdot1, f_ext=None) -> None:
         r0, rd0, r1, rd1 = (np.asarray(x, dtype=float) for x in (r0, rdot0, r1, rdot1))

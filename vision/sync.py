@@ -131,10 +131,10 @@ def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, in
     with VideoReader(video) as vr, progress_bar("LED", vr.frame_count or None,
                                                   enabled=progress) as advance:
         for i, t, frame in vr.frames():
-            red = _led_channel(frame, colour)
+            # the colour excess of the pixels sampled only (a 1080p frame costs ~10 ms)
             if region is not None:
                 x, y, w, h = region
-                patch = red[y:y + h, x:x + w]
+                patch = _led_channel(frame[y:y + h, x:x + w], colour)
                 if patch.size == 0:
                     raise SyncError(f"--led-region {region} lies outside the "
                                     f"{frame.shape[1]}x{frame.shape[0]} px frame")
@@ -145,9 +145,18 @@ def led_signal(video: str, track: Any, cal: Any, region: tuple[int, int, int, in
                 c, s = np.cos(th), np.sin(th)
                 xy = body @ np.array([[c, s], [-s, c]]) + [track["x"][k], track["y"][k]]
                 uv = cal.image_point(xy, rm.height).astype(np.float32)
-                v = cv2.remap(red, uv[:, 0:1], uv[:, 1:2], cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-                vals.append(v.reshape(-1))
+                H, W = frame.shape[:2]
+                x0 = max(int(np.floor(uv[:, 0].min())) - 2, 0)
+                y0 = max(int(np.floor(uv[:, 1].min())) - 2, 0)
+                x1 = min(int(np.ceil(uv[:, 0].max())) + 3, W)
+                y1 = min(int(np.ceil(uv[:, 1].max())) + 3, H)
+                if x1 <= x0 or y1 <= y0:  # the points are all off the frame
+                    vals.append(np.zeros(len(uv)))
+                else:
+                    red = _led_channel(frame[y0:y1, x0:x1], colour)
+                    v = cv2.remap(red, uv[:, 0:1] - x0, uv[:, 1:2] - y0, cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+                    vals.append(v.reshape(-1))
             ts.append(t)
             advance()
     V = np.array(vals)

@@ -121,9 +121,9 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
     sur = LinearDragSurrogate(robot, lin, n=61)
     prob = kinematic.KinematicProblem(sur.motility_and_metric, robot.r_min, robot.r_max,
                                       opt.n_steps_kinematic)
-    exact = kinematic.KinematicProblem(
-        model_motility(AmoebotModel(robot, lin)), robot.r_min, robot.r_max,
-        opt.n_steps_kinematic)
+    lin_model = AmoebotModel(robot, lin)
+    exact = kinematic.KinematicProblem(model_motility(lin_model), robot.r_min, robot.r_max,
+                                       opt.n_steps_kinematic)
     m, K = 3, opt.order
     tied = kinematic.tied_parametrisation(m, K, [[0, 1], [2]])
     full = kinematic.full_parametrisation(m, K)
@@ -151,7 +151,6 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
                   "half_turn_ccw": ("eta_theta s.t. g_theta = g~_theta/2 (4.60)", hturn),
                   "steer_forward_left": ("eta_s = (g_x/g~_x + g_theta/g~_theta)/D (4.61)",
                                          steer)}
-    lin_model = AmoebotModel(robot, lin)
     for name, (text, res) in objectives.items():
         dense = robot.r_min + fourier.evaluate(res.coeffs, np.linspace(0, 2 * np.pi, 2048)) * (
             robot.r_max - robot.r_min)
@@ -159,8 +158,7 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
             raise InfeasibleShapeError(f"optimised {name} gait leaves the fin geometry's "
                                        "feasible region inside the shape limits")
         # halving the step from n_conv to 2 n_conv changes g by < 0.1 %: report g(2 n_conv)
-        n_conv, rel = kinematic.converged_steps(exact, res.coeffs, n0=64)
-        g_exact, D_exact = exact.displacement_and_cost(res.coeffs, 2 * n_conv)
+        n_conv, rel, g_exact, D_exact = kinematic.converged_steps(exact, res.coeffs, n0=64)
         out[name] = {
             "fourier": res.coeffs,
             "kinematic": {"objective": text, "efficiency": res.efficiency,

@@ -55,17 +55,20 @@ class KinematicProblem:
 
 
 def converged_steps(prob: KinematicProblem, coeffs: np.ndarray, n0: int = 64,
-                    tol: float = 1e-3, n_max: int = 4096) -> tuple[int, float]:
-    """Smallest n = n0·2^k with |g(n) - g(n/2)| < tol |g(n)| (x, y and θ·scale together)."""
+                    tol: float = 1e-3, n_max: int = 4096
+                    ) -> tuple[int, float, np.ndarray, float]:
+    """Smallest n = n0·2^k with |g(2n) - g(n)| < tol |g(2n)| (x, y and θ together), the
+    relative change, and (g, D) at 2n: the finer of the two, already computed."""
     n = n0
     g_prev, _ = prob.displacement_and_cost(coeffs, n)
     while n < n_max:
-        g, _ = prob.displacement_and_cost(coeffs, 2 * n)
+        g, D = prob.displacement_and_cost(coeffs, 2 * n)
         rel = float(np.linalg.norm(g - g_prev) / max(np.linalg.norm(g), 1e-300))
         if rel < tol:
-            return n, rel
+            return n, rel, g, D
         n, g_prev = 2 * n, g
-    return n, rel
+    g, D = prob.displacement_and_cost(coeffs, 2 * n)
+    return n, rel, g, D
 
 
 # ------------------------------------------------------------------ objectives

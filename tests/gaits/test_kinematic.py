@@ -60,8 +60,10 @@ def exact():
 
 def test_displacement_converges_when_the_step_is_halved(exact):
     c = _amoebot_curve()
-    n, rel = kinematic.converged_steps(exact, c, n0=32)
+    n, rel, g2, D2 = kinematic.converged_steps(exact, c, n0=32)
     assert rel < 1e-3
+    g_2n, D_2n = exact.displacement_and_cost(c, 2 * n)  # what it returns is g(2n), D(2n)
+    assert np.array_equal(g2, g_2n) and D2 == D_2n
     g_n, _ = exact.displacement_and_cost(c, n)
     g_fine, _ = exact.displacement_and_cost(c, 8 * n)
     assert np.linalg.norm(g_n - g_fine) < 2e-3 * np.linalg.norm(g_fine)

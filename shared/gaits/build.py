@@ -102,13 +102,6 @@ def _starts(kind: str, order: int) -> list[np.ndarray]:
     raise ValueError(kind)
 
 
-def _shrunk(c: np.ndarray, f: float) -> np.ndarray:
-    out = np.array(c, float)
-    out[:, 1:] *= f
-    out[:, 0] = 0.5 + (out[:, 0] - 0.5) * f
-    return out
-
-
 def _timed(times: dict[str, float], name: str, t0: float, cpu: dict[str, float],
            c0: float) -> None:
     times[name] = round(time.perf_counter() - t0, 3)
@@ -128,6 +121,7 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
     tied = kinematic.tied_parametrisation(m, K, [[0, 1], [2]])
     full = kinematic.full_parametrisation(m, K)
     nstart = 1 if opt.quick else 3
+    shrink = kinematic.shrink_about_centre
 
     def run(obj, starts, par):
         return kinematic.optimise(prob, obj, starts[:nstart], par, maxiter=opt.kin_maxiter,
@@ -137,12 +131,12 @@ def kinematic_stage(robot: Robot, lin: Coefficients, opt: BuildOptions, prog: Pr
     fwd = run(kinematic.forward_objective(), _starts("forward", K), tied)
     gx = float(fwd.g[0])
     half = run(kinematic.half_objective(0, gx, "half_forward"),
-               [_shrunk(fwd.coeffs, 0.7)] + [_shrunk(s, .7) for s in _starts("forward", K)],
+               [shrink(c, 0.7) for c in [fwd.coeffs, *_starts("forward", K)]],
                tied)
     turn = run(kinematic.turn_objective(), _starts("turn", K), full)
     gth = float(turn.g[2])
     hturn = run(kinematic.half_objective(2, gth, "half_turn"),
-                [_shrunk(turn.coeffs, 0.7)] + [_shrunk(s, .7) for s in _starts("turn", K)],
+                [shrink(c, 0.7) for c in [turn.coeffs, *_starts("turn", K)]],
                 full)
     steer = run(kinematic.steer_objective(gx, gth), _starts("steer", K), full)
     objectives = {"forward": ("eta_X = g_x/D (4.57), a_L = a_R", fwd),

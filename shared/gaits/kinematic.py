@@ -136,6 +136,13 @@ def tied_parametrisation(m: int, order: int, groups: list[list[int]]) -> Paramet
     return Parametrisation(E, m, order)
 
 
+def shrink_about_centre(coeffs: np.ndarray, f: float) -> np.ndarray:
+    """The curve scaled by f about r̂ = 1/2 (the constant term is the last axis' first)."""
+    out = np.array(coeffs, float) * f
+    out[..., 0] += 0.5 * (1 - f)
+    return out
+
+
 def fit_in_box(coeffs: np.ndarray, n: int = 4096, margin: float = 1e-5
                ) -> tuple[np.ndarray, float]:
     """(coeffs, factor): the curve scaled about r̂ = 1/2 so it lies in [0, 1] (factor ≤ 1).
@@ -147,9 +154,7 @@ def fit_in_box(coeffs: np.ndarray, n: int = 4096, margin: float = 1e-5
     if dev <= 0.5 - margin:
         return coeffs, 1.0
     f = (0.5 - margin) / dev
-    out = np.array(coeffs, float) * f
-    out[..., 0] += 0.5 * (1 - f)
-    return out, float(f)
+    return shrink_about_centre(coeffs, f), float(f)
 
 
 @dataclass
@@ -267,7 +272,7 @@ def optimise(
         # centre of r̂ just enough to fit the limits (an unconverged SLSQP run ends
         # slightly outside them). Admissible ones win, then the better efficiency.
         options = [param.coeffs(seen[0])] if seen[0] is not None else []
-        options.append(fit_in_box(param.coeffs(res.x))[0])
+        options.append(param.coeffs(res.x))
         cand = None
         for coeffs in options:
             coeffs = fit_in_box(coeffs)[0]          # exact limits between check points too
